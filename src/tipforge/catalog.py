@@ -1,0 +1,326 @@
+"""Catalog files: objects (procedural shapes or mesh files) and their example grasps.
+
+A catalog is a YAML file checked against a schema at load time: unknown keys are refused and
+every error names the file, the entry and the key. Layout::
+
+    catalog: training                 # the catalog's name
+    description: ...                  # optional
+    objects:
+      - name: cube                    # unique in the catalog
+        description: ...              # optional: why the object is there
+        shape: {type: box, extents: [0.04, 0.04, 0.04]}     # or:
+        # mesh: {path: meshes/part.stl, scale: 0.001}       # relative to the catalog file
+        grasps:                       # training objects only
+          - name: corners
+            why: ...                  # optional: why the contacts are where they are
+            contacts:                 # two for a parallel gripper
+              - point: [0.02, 0.02, 0.02]    # on the surface (snapped within 1 mm)
+                pointing: [1, -1, 0]         # finger pointing direction t
+                label: corner                # edge | corner | curved | flat (checks only)
+                normal: [1, 1, 1]            # optional; default: from the surface
+
+Shape types and their parameters (metres, degrees) are listed in ``SHAPES``; every shape may
+carry ``translate: [x, y, z]`` and ``rotate: {axis: [x, y, z], degrees: a}``; ``union``,
+``difference`` and ``intersection`` combine ``parts`` (booleans by manifold3d).
+Paths resolve relative to the catalog file and may not escape its folder (or ``root``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from tipforge.errors import CatalogError
+
+#: Geometry labels of example contacts; used to check clustering, never by the algorithms.
+LABELS = ("edge", "corner", "curved", "flat")
+
+# Parameter kinds: "pos" a number > 0, "vec3pos" three numbers > 0, "vec3" three numbers,
+# "int3" an integer ≥ 3, "parts" a list of at least two shapes.
+SHAPES: dict[str, dict[str, tuple[str, Any]]] = {
+    "box": {"extents": ("vec3pos", None)},
+    "sphere": {"radius": ("pos", None), "subdivisions": ("int3", 4)},
+    "ellipsoid": {"radii": ("vec3pos", None), "subdivisions": ("int3", 4)},
+    "cylinder": {"radius": ("pos", None), "height": ("pos", None), "sections": ("int3", 96)},
+    "prism": {"radius": ("pos", None), "height": ("pos", None), "sides": ("int3", None)},
+    "cone": {"radius": ("pos", None), "height": ("pos", None), "sections": ("int3", 96)},
+    "capsule": {"radius": ("pos", None), "height": ("pos", None), "sections": ("int3", 64)},
+    "torus": {"major_radius": ("pos", None), "minor_radius": ("pos", None),
+              "sections": ("int3", 64)},
+    "union": {"parts": ("parts", None)},
+    "difference": {"parts": ("parts", None)},
+    "intersection": {"parts": ("parts", None)},
+}
+_PLACEMENT = {"translate", "rotate"}
+_REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One example contact: a point near the surface, the pointing direction and a label."""
+
+    point: tuple[float, float, float]
+    pointing: tuple[float, float, float]
+    label: str
+    normal: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """An example grasp: its contacts (two for a parallel gripper)."""
+
+    name: str
+    contacts: tuple[Contact, ...]
+    why: str = ""
+
+
+@dataclass(frozen=True)
+class MeshFile:
+    """A mesh file (any format trimesh reads) and the scale that brings it to metres."""
+
+    path: Path
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class CatalogObject:
+    """An object: a procedural ``shape`` (a validated dict) or a ``mesh`` file, and grasps."""
+
+    name: str
+    shape: dict[str, Any] | None
+    mesh: MeshFile | None
+    grasps: tuple[Grasp, ...] = ()
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Catalog:
+    """A loaded, validated catalog."""
+
+    name: str
+    path: Path
+    objects: tuple[CatalogObject, ...]
+    description: str = ""
+    digest: str = field(default="", compare=False)
+
+    def __getitem__(self, name: str) -> CatalogObject:
+        for obj in self.objects:
+            if obj.name == name:
+                return obj
+        raise KeyError(name)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(o.name for o in self.objects)
+
+
+class _Ctx:
+    """Where in the file we are, for error messages."""
+
+    def __init__(self, file: Path, where: str = "") -> None:
+        self.file, self.where = file, where
+
+    def at(self, key: str | int) -> _Ctx:
+        sub = f"[{key}]" if isinstance(key, int) else (f".{key}" if self.where else key)
+        return _Ctx(self.file, self.where + sub)
+
+    def fail(self, message: str) -> CatalogError:
+        return CatalogError(f"{self.file}: {self.where or 'top level'}: {message}")
+
+
+def _mapping(value: Any, ctx: _Ctx, allowed: set[str], required: set[str]) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ctx.fail(f"expected a mapping, got {type(value).__name__} {value!r}")
+    unknown = sorted(set(map(str, value)) - allowed)
+    if unknown:
+        raise ctx.fail(f"unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})")
+    missing = sorted(required - set(value))
+    if missing:
+        raise ctx.fail(f"missing required key {missing[0]!r}")
+    return value
+
+
+def _number(value: Any, ctx: _Ctx, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ctx.fail(f"expected a number, got {value!r}")
+    v = float(value)
+    if v != v or v in (float("inf"), float("-inf")):
+        raise ctx.fail(f"expected a finite number, got {value!r}")
+    if positive and v <= 0:
+        raise ctx.fail(f"expected a number > 0, got {value!r}")
+    return v
+
+
+def _vec3(value: Any, ctx: _Ctx, positive: bool = False, nonzero: bool = False) -> tuple:
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        raise ctx.fail(f"expected a list of 3 numbers, got {value!r}")
+    v = tuple(_number(x, ctx.at(i), positive) for i, x in enumerate(value))
+    if nonzero and not any(v):
+        raise ctx.fail(f"expected a non-zero direction, got {list(value)!r}")
+    return v
+
+
+def _text(value: Any, ctx: _Ctx) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ctx.fail(f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def _shape(value: Any, ctx: _Ctx) -> dict[str, Any]:
+    if not isinstance(value, dict) or "type" not in value:
+        raise ctx.fail(f"expected a mapping with a 'type' (one of {', '.join(SHAPES)}), "
+                       f"got {value!r}")
+    kind = value["type"]
+    if kind not in SHAPES:
+        raise ctx.at("type").fail(f"unknown shape type {kind!r} (one of {', '.join(SHAPES)})")
+    spec = SHAPES[kind]
+    required = {k for k, (_, default) in spec.items() if default is None}
+    _mapping(value, ctx, set(spec) | _PLACEMENT | {"type"}, required | {"type"})
+    out: dict[str, Any] = {"type": kind}
+    for key, (param_kind, default) in spec.items():
+        raw = value.get(key, default)
+        c = ctx.at(key)
+        if param_kind == "pos":
+            out[key] = _number(raw, c, positive=True)
+        elif param_kind == "vec3pos":
+            out[key] = _vec3(raw, c, positive=True)
+        elif param_kind == "int3":
+            if isinstance(raw, bool) or not isinstance(raw, int) or raw < 3:
+                raise c.fail(f"expected an integer ≥ 3, got {raw!r}")
+            out[key] = int(raw)
+        elif param_kind == "parts":
+            if not isinstance(raw, list) or len(raw) < 2:
+                raise c.fail(f"expected a list of at least 2 shapes, got {raw!r}")
+            out[key] = [_shape(p, c.at(i)) for i, p in enumerate(raw)]
+    if "translate" in value:
+        out["translate"] = _vec3(value["translate"], ctx.at("translate"))
+    if "rotate" in value:
+        rc = ctx.at("rotate")
+        rot = _mapping(value["rotate"], rc, {"axis", "degrees"}, {"axis", "degrees"})
+        out["rotate"] = {
+            "axis": _vec3(rot["axis"], rc.at("axis"), nonzero=True),
+            "degrees": _number(rot["degrees"], rc.at("degrees")),
+        }
+    return out
+
+
+def _resolve(raw: Any, ctx: _Ctx, base: Path, root: Path) -> Path:
+    text = _text(raw, ctx)
+    if Path(text).is_absolute():
+        raise ctx.fail(f"expected a path relative to the catalog file, got absolute {text!r}")
+    resolved = (base / text).resolve()
+    if not resolved.is_relative_to(root):
+        raise ctx.fail(f"path {text!r} escapes the catalog folder {str(root)!r}")
+    if not resolved.is_file():
+        raise ctx.fail(f"mesh file {text!r} does not exist (resolved to {str(resolved)!r})")
+    return resolved
+
+
+def _contact(value: Any, ctx: _Ctx) -> Contact:
+    v = _mapping(value, ctx, {"point", "pointing", "label", "normal"},
+                 {"point", "pointing", "label"})
+    label = v["label"]
+    if label not in LABELS:
+        raise ctx.at("label").fail(f"unknown label {label!r} (one of {', '.join(LABELS)})")
+    normal = v.get("normal")
+    return Contact(
+        point=_vec3(v["point"], ctx.at("point")),
+        pointing=_vec3(v["pointing"], ctx.at("pointing"), nonzero=True),
+        label=label,
+        normal=None if normal is None else _vec3(normal, ctx.at("normal"), nonzero=True),
+    )
+
+
+def _grasp(value: Any, ctx: _Ctx) -> Grasp:
+    v = _mapping(value, ctx, {"name", "why", "contacts"}, {"name", "contacts"})
+    contacts = v["contacts"]
+    if not isinstance(contacts, list) or len(contacts) < 1:
+        raise ctx.at("contacts").fail(f"expected a list of contacts, got {contacts!r}")
+    return Grasp(
+        name=_text(v["name"], ctx.at("name")),
+        contacts=tuple(_contact(c, ctx.at("contacts").at(i)) for i, c in enumerate(contacts)),
+        why=str(v.get("why", "")),
+    )
+
+
+def _object(value: Any, ctx: _Ctx, base: Path, root: Path) -> CatalogObject:
+    v = _mapping(value, ctx, {"name", "description", "shape", "mesh", "grasps"}, {"name"})
+    name = _text(v["name"], ctx.at("name"))
+    ctx = _Ctx(ctx.file, f"{ctx.where} ({name!r})")
+    if ("shape" in v) == ("mesh" in v):
+        raise ctx.fail("expected exactly one of 'shape' or 'mesh'")
+    shape = _shape(v["shape"], ctx.at("shape")) if "shape" in v else None
+    mesh = None
+    if "mesh" in v:
+        mc = ctx.at("mesh")
+        m = _mapping(v["mesh"], mc, {"path", "scale"}, {"path"})
+        mesh = MeshFile(
+            path=_resolve(m["path"], mc.at("path"), base, root),
+            scale=_number(m.get("scale", 1.0), mc.at("scale"), positive=True),
+        )
+    grasps_raw = v.get("grasps", [])
+    if not isinstance(grasps_raw, list):
+        raise ctx.at("grasps").fail(f"expected a list of grasps, got {grasps_raw!r}")
+    grasps = tuple(_grasp(g, ctx.at("grasps").at(i)) for i, g in enumerate(grasps_raw))
+    names = [g.name for g in grasps]
+    if len(set(names)) != len(names):
+        raise ctx.at("grasps").fail(f"grasp names must be unique, got {names}")
+    return CatalogObject(name=name, shape=shape, mesh=mesh, grasps=grasps,
+                         description=str(v.get("description", "")))
+
+
+def load_catalog(path: str | Path, root: str | Path | None = None) -> Catalog:
+    """Load and validate a catalog file.
+
+    Parameters
+    ----------
+    path : the YAML file.
+    root : the folder that mesh paths may not escape; default the catalog file's own folder.
+        (Test catalogs that point at shared test meshes pass a wider root.)
+
+    Raises
+    ------
+    CatalogError naming the file, the entry and the key.
+    """
+    file = Path(path).resolve()
+    ctx = _Ctx(file)
+    if not file.is_file():
+        raise ctx.fail("catalog file does not exist")
+    raw_bytes = file.read_bytes()
+    try:
+        data = yaml.safe_load(raw_bytes)
+    except yaml.YAMLError as exc:
+        raise ctx.fail(f"not valid YAML: {exc}") from exc
+    top = _mapping(data, ctx, {"catalog", "description", "objects"}, {"catalog", "objects"})
+    base = file.parent
+    root_dir = Path(root).resolve() if root is not None else base
+    objects_raw = top["objects"]
+    if not isinstance(objects_raw, list) or not objects_raw:
+        raise ctx.at("objects").fail(f"expected a non-empty list of objects, got {objects_raw!r}")
+    objects = tuple(
+        _object(o, ctx.at("objects").at(i), base, root_dir) for i, o in enumerate(objects_raw)
+    )
+    names = [o.name for o in objects]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ctx.at("objects").fail(f"object names must be unique, {dupes[0]!r} repeats")
+    digest = hashlib.sha256(raw_bytes)
+    for o in objects:
+        if o.mesh is not None:
+            digest.update(o.mesh.path.read_bytes())
+    return Catalog(name=_text(top["catalog"], ctx.at("catalog")), path=file, objects=objects,
+                   description=str(top.get("description", "")), digest=digest.hexdigest())
+
+
+def shipped_catalog(name: str) -> Path:
+    """Path of a catalog shipped with the project (``training`` or ``benchmark``)."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        candidate = parent / "catalog" / f"{name}.yaml"
+        if candidate.is_file():
+            return candidate
+    raise CatalogError(f"shipped catalog {name!r} not found next to {here}")

@@ -1,0 +1,101 @@
+"""The ``tipforge`` command line.
+
+``import tipforge`` never loads Prefect: commands that run flows import them inside the command.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from tipforge.catalog import load_catalog, shipped_catalog
+from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
+from tipforge.errors import TipforgeError
+
+app = typer.Typer(no_args_is_help=True, add_completion=False,
+                  help="Design robot fingertips on contact primitives and plan grasps on them.")
+catalog_app = typer.Typer(no_args_is_help=True, help="Catalog files: check them.")
+app.add_typer(catalog_app, name="catalog")
+
+
+def _fail(exc: BaseException) -> None:
+    typer.echo(f"tipforge: error: {exc}", err=True)
+    raise typer.Exit(code=2)
+
+
+@app.command()
+def run(
+    training: Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
+    = None,
+    runs_root: Annotated[Path, typer.Option(help="Where run directories are created")]
+    = Path("runs"),
+    seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
+    density: Annotated[float, typer.Option(help="Surface samples per m²")] = SAMPLING_DENSITY,
+) -> None:
+    """Run the pipeline on the shipped catalogs and print where its output is.
+
+    Stages that exist: training contact areas (eq. 1-2) and their difference matrix (eq. 3).
+    """
+    from tipforge import stages, store
+
+    try:
+        cat = load_catalog(training or shipped_catalog("training"))
+        params = stages.DesignParams(density=density, seed=seed)
+        run_dir = stages.new_run_dir(runs_root)
+        timings: dict[str, float] = {}
+        objects = [o for o in cat.objects if o.grasps]
+        done = [0]
+
+        def progress(name: str) -> None:
+            done[0] += 1
+            typer.echo(f"  contact areas: {name} ({done[0]}/{len(objects)})")
+
+        typer.echo(f"tipforge run → {run_dir}")
+        areas_path = stages.timed(timings, "contact_areas", lambda: stages.extract_training_areas(
+            cat, run_dir, params, progress))
+        diff_path = stages.timed(timings, "differences",
+                                 lambda: stages.compute_differences(run_dir))
+        missing = ["clustering", "fingertip design", "grasp planning", "stability", "report"]
+        store.write_manifest(run_dir, stages.manifest(
+            {"training": cat}, {"design": params.as_dict()}, timings, missing))
+        n = store.read_table(run_dir, "contact_areas").num_rows
+        typer.echo(f"  {n} contact areas: {areas_path}")
+        typer.echo(f"  difference matrix ({n} × {n}): {diff_path}")
+        typer.echo(f"  not implemented yet: {', '.join(missing)}")
+        typer.echo(f"output: {run_dir}")
+    except TipforgeError as exc:
+        _fail(exc)
+
+
+@catalog_app.command("check")
+def catalog_check(
+    paths: Annotated[list[Path] | None, typer.Argument(help="Catalog files (default: shipped)")]
+    = None,
+) -> None:
+    """Validate catalog files and build every object's mesh."""
+    from tipforge.shapes import build_mesh
+
+    targets = paths or [shipped_catalog("training"), shipped_catalog("benchmark")]
+    try:
+        for path in targets:
+            cat = load_catalog(path)
+            for obj in cat.objects:
+                mesh = build_mesh(obj)
+                typer.echo(f"{cat.name}: {obj.name}: {len(mesh.faces)} faces, "
+                           f"extents {[round(float(e), 4) for e in mesh.extents]} m, "
+                           f"watertight={mesh.is_watertight}, grasps={len(obj.grasps)}")
+            typer.echo(f"{path}: ok ({len(cat.objects)} objects)")
+    except TipforgeError as exc:
+        _fail(exc)
+
+
+def main() -> None:
+    """Entry point of the ``tipforge`` script."""
+    app(prog_name="tipforge")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,239 @@
+"""Contact areas (eq. 1-2) and the difference measure γ (eq. 3).
+
+A contact area is the part of an object's point cloud that lies in the cuboid ``w × l × h``
+centred at a contact ``c`` and aligned with its contact frame (``X^F`` width, ``Y^F`` length,
+``Z^F`` depth, spanning ``[-h/2, h/2]``), expressed in that frame. γ compares two such sets by
+the mean squared z-difference between each point of the smaller set and its nearest neighbour
+(3-D Euclidean distance) in the larger one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+from tipforge.checks import FloatArray, check_points, check_positive, check_vector
+from tipforge.defaults import (
+    FACING_FILTER,
+    MIN_AREA_POINTS,
+    TIP_DEPTH,
+    TIP_LENGTH,
+    TIP_WIDTH,
+)
+from tipforge.errors import ContactAreaError, GeometryError
+from tipforge.frames import contact_frame
+
+
+@dataclass(frozen=True)
+class TipShape:
+    """The fingertip's box: ``width`` w along X^F, ``length`` l along Y^F, ``depth`` h along Z^F.
+
+    Metres; defaults in :mod:`tipforge.defaults` (20 × 20 mm pad, 25 mm deep box).
+    """
+
+    width: float = TIP_WIDTH
+    length: float = TIP_LENGTH
+    depth: float = TIP_DEPTH
+
+    def __post_init__(self) -> None:
+        for name in ("width", "length", "depth"):
+            object.__setattr__(self, name, check_positive(getattr(self, name), f"tip {name}"))
+
+    @property
+    def half_extents(self) -> FloatArray:
+        """(3,) float: ``(w/2, l/2, h/2)``."""
+        return np.array([self.width, self.length, self.depth], dtype=np.float64) / 2.0
+
+    def contains(self, local_points: ArrayLike) -> np.ndarray:
+        """(n,) bool: which frame-coordinate points lie in the closed box."""
+        q = check_points(local_points)
+        return np.all(np.abs(q) <= self.half_extents, axis=1)
+
+
+@dataclass(frozen=True)
+class ContactArea:
+    """A contact area ``C^F`` (eq. 2).
+
+    Attributes
+    ----------
+    points : (n, 3) float
+        The area's points in the contact frame.
+    center : (3,) float
+        The contact ``c`` in world coordinates.
+    frame : (3, 3) float
+        The contact frame, columns ``X^F, Y^F, Z^F``.
+    indices : (n,) int
+        Rows of the source point cloud that were kept.
+    """
+
+    points: FloatArray
+    center: FloatArray
+    frame: FloatArray
+    indices: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def extract_area(
+    points: ArrayLike,
+    normals: ArrayLike,
+    center: ArrayLike,
+    normal: ArrayLike,
+    pointing: ArrayLike,
+    tip: TipShape,
+    facing: bool = FACING_FILTER,
+    min_points: int = MIN_AREA_POINTS,
+) -> ContactArea:
+    """Extract the contact area at a contact (eq. 1) and express it in its frame (eq. 2).
+
+    Parameters
+    ----------
+    points, normals : (n, 3) float
+        The object's point cloud and its unit outward normals.
+    center : (3,) float
+        The contact point ``c``.
+    normal : (3,) float
+        The object's outward normal at ``c``; ``Z^F = -normal``.
+    pointing : (3,) float
+        The finger pointing direction ``t`` (not parallel to ``normal``).
+    tip : TipShape
+        The cuboid ``w × l × h``.
+    facing : bool
+        Keep only points whose normal faces the fingertip, ``n · Z^F < 0`` (DESIGN.md): the far
+        side of a thin object inside the cuboid is not contact geometry.
+    min_points : int
+        Fewest points the area may hold (default ``MIN_AREA_POINTS`` = 32, twice the control
+        points of the (3, 3) Bézier surface fitted to it); fewer raises ``ContactAreaError``.
+
+    Returns
+    -------
+    ContactArea
+    """
+    p = check_points(points, "points")
+    n = check_points(normals, "normals")
+    if p.shape != n.shape:
+        raise GeometryError(
+            f"Expected points and normals of the same shape, got {p.shape} and {n.shape}"
+        )
+    c = check_vector(center, "center", nonzero=False)
+    if not isinstance(tip, TipShape):
+        raise GeometryError(f"Expected tip to be a TipShape, got {type(tip).__name__}")
+    frame = contact_frame(normal, pointing)
+    local = (p - c) @ frame
+    keep = np.all(np.abs(local) <= tip.half_extents, axis=1)
+    if facing:
+        keep &= (n @ frame[:, 2]) < 0.0
+    indices = np.flatnonzero(keep)
+    if len(indices) < min_points:
+        raise ContactAreaError(
+            f"Contact area at {np.round(c, 6).tolist()} holds {len(indices)} points, fewer than "
+            f"the minimum {min_points} (twice the control points of the fitted surface); "
+            f"raise the sampling density or move the contact onto the object"
+        )
+    return ContactArea(points=local[indices], center=c, frame=frame, indices=indices)
+
+
+def _area_points(area: ContactArea | ArrayLike, name: str) -> FloatArray:
+    pts = area.points if isinstance(area, ContactArea) else area
+    return check_points(pts, name, allow_empty=False)
+
+
+def _directed(source: FloatArray, tree: cKDTree, target_z: FloatArray) -> float:
+    """Mean squared z-difference of ``source`` to its nearest neighbours in the tree."""
+    _, idx = tree.query(source)
+    return float(np.mean((source[:, 2] - target_z[idx]) ** 2))
+
+
+def difference(a: ContactArea | ArrayLike, b: ContactArea | ArrayLike) -> float:
+    """γ of eq. 3 between two contact areas in their contact frames (m²).
+
+    The smaller set is the source; each source point is paired with its nearest neighbour in
+    the other set by 3-D Euclidean distance, and γ is the mean squared z-difference. When both
+    sets have the same size, either could be the source; γ is then the mean of both directions,
+    which keeps it symmetric and independent of argument order (DESIGN.md: "break a tie in size
+    deterministically").
+
+    Parameters
+    ----------
+    a, b : (n, 3) float or ContactArea
+
+    Returns
+    -------
+    float, ≥ 0
+    """
+    pa = _area_points(a, "contact area a")
+    pb = _area_points(b, "contact area b")
+    if len(pa) < len(pb):
+        return _directed(pa, cKDTree(pb), pb[:, 2])
+    if len(pb) < len(pa):
+        return _directed(pb, cKDTree(pa), pa[:, 2])
+    return 0.5 * (_directed(pa, cKDTree(pb), pb[:, 2]) + _directed(pb, cKDTree(pa), pa[:, 2]))
+
+
+def difference_pairs(
+    areas: Sequence[ContactArea | ArrayLike], pairs: ArrayLike
+) -> FloatArray:
+    """γ for the given (i, j) index pairs of ``areas``, one KD-tree per area.
+
+    All sources that query one target area go through its tree in a single batched query, so the
+    cost is one tree build per area and one query per target, not one of each per pair.
+
+    Parameters
+    ----------
+    areas : sequence of N (n_i, 3) float or ContactArea
+    pairs : (p, 2) int
+
+    Returns
+    -------
+    gamma : (p,) float
+    """
+    pts = [_area_points(a, f"contact area {i}") for i, a in enumerate(areas)]
+    pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    if len(pr) and (pr.min() < 0 or pr.max() >= len(pts)):
+        raise GeometryError(f"Expected pair indices in [0, {len(pts)}), got {pr.min()}..{pr.max()}")
+    sizes = np.array([len(p) for p in pts], dtype=np.int64)
+    i, j = pr[:, 0], pr[:, 1]
+    # Directed jobs (source, target, pair row, weight): the smaller set is the source; a tie in
+    # size contributes both directions with weight 1/2 each.
+    si, sj = sizes[i], sizes[j]
+    jobs_src = np.concatenate([i[si <= sj], j[sj <= si]])
+    jobs_tgt = np.concatenate([j[si <= sj], i[sj <= si]])
+    jobs_row = np.concatenate([np.flatnonzero(si <= sj), np.flatnonzero(sj <= si)])
+    weight = np.where(si[jobs_row] == sj[jobs_row], 0.5, 1.0)
+    gamma = np.zeros(len(pr), dtype=np.float64)
+    same = jobs_src == jobs_tgt
+    order = np.argsort(jobs_tgt, kind="stable")
+    for target in np.unique(jobs_tgt[~same]):
+        sel = order[(jobs_tgt[order] == target) & ~same[order]]
+        sources = [pts[s] for s in jobs_src[sel]]
+        stacked = np.concatenate(sources)
+        _, idx = cKDTree(pts[target]).query(stacked)
+        sq = (stacked[:, 2] - pts[target][idx, 2]) ** 2
+        starts = np.cumsum([0] + [len(s) for s in sources[:-1]])
+        means = np.add.reduceat(sq, starts) / sizes[jobs_src[sel]]
+        np.add.at(gamma, jobs_row[sel], weight[sel] * means)
+    return gamma
+
+
+def difference_matrix(areas: Sequence[ContactArea | ArrayLike]) -> FloatArray:
+    """The (N, N) symmetric matrix of γ between all contact areas, zero on the diagonal.
+
+    One KD-tree per area (see :func:`difference_pairs`); equal to calling :func:`difference`
+    on every pair.
+    """
+    n = len(areas)
+    out = np.zeros((n, n), dtype=np.float64)
+    if n < 2:
+        for k, a in enumerate(areas):
+            _area_points(a, f"contact area {k}")
+        return out
+    iu, ju = np.triu_indices(n, k=1)
+    g = difference_pairs(areas, np.stack([iu, ju], axis=1))
+    out[iu, ju] = g
+    out[ju, iu] = g
+    return out

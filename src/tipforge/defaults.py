@@ -1,0 +1,61 @@
+"""Every default and tolerance of tipforge, each with where its value comes from.
+
+The paper (Song, Wang, Hang, RA-L 2018) gives no numbers for fingertip size, sampling density
+or tolerances; the values below are this project's decisions (see DESIGN.md) and are recorded in
+every run's manifest. Units: metres, newtons, radians.
+"""
+
+from __future__ import annotations
+
+# --- Fingertip and contact-area box (eq. 1) -------------------------------------------------
+#: Fingertip width w along X^F. 20 mm is the size of the stock pads of Baxter's electric
+#: parallel gripper (the paper's robot), and a pad that spans a 90° edge or a 20-50 mm curved
+#: surface without reaching past it.
+TIP_WIDTH = 0.020
+#: Fingertip length l along Y^F (the pointing direction); square pad, as the stock pad.
+TIP_LENGTH = 0.020
+#: Depth h of the extraction cuboid along Z^F, spanning [-h/2, h/2]. A 90° edge seen along its
+#: bisector rises as z = |x| and reaches 10 mm at x = ±w/2; 25 mm keeps it inside h/2 with margin.
+TIP_DEPTH = 0.025
+
+# --- Surface sampling ---------------------------------------------------------------------
+#: Points per square metre when a mesh is sampled into a point cloud: one point per mm², so a
+#: flat 20 × 20 mm contact area holds about 400 points (γ resolves sub-millimetre geometry and
+#: the 16-control-point fit of eq. 10 is overdetermined 25-fold). Per m², so the count in a
+#: contact area does not depend on the object's size (DESIGN.md).
+SAMPLING_DENSITY = 1.0e6
+#: Neighbours used to estimate normals of point clouds read from files that carry none
+#: (open3d's hybrid KD-tree search); 30 is open3d's documented example value.
+NORMAL_ESTIMATION_NEIGHBOURS = 30
+#: Search radius for those normals, as a multiple of the cloud's median nearest-neighbour
+#: spacing: 5 spacings gives about 30-80 neighbours on an evenly sampled surface.
+NORMAL_ESTIMATION_RADIUS_SPACINGS = 5.0
+
+# --- Contact areas ------------------------------------------------------------------------
+#: Fewest points a contact area may hold: twice the 16 control points of the degree (3, 3)
+#: Bézier surface that is fitted to it (eq. 9-10); fewer and the fit is underdetermined and γ,
+#: a mean over the area, is dominated by sampling noise.
+MIN_AREA_POINTS = 32
+#: Keep only points whose normal faces the fingertip (n · Z^F < 0), so the far side of a thin
+#: object inside the cuboid is not taken for contact geometry (DESIGN.md).
+FACING_FILTER = True
+
+# --- Tolerances -----------------------------------------------------------------------------
+#: A pointing direction whose component orthogonal to the normal is below this fraction of its
+#: length is "parallel to the normal": Y^F would be normalised from a vector 10^6 times shorter
+#: than its input, leaving about 10 significant digits.
+PARALLEL_TOL = 1e-6
+#: A catalog contact point may lie at most this far from the object's surface (1 mm: catalog
+#: coordinates are written in millimetre-rounded metres); it is snapped onto the surface.
+ON_SURFACE_TOL = 1.0e-3
+#: Faces within this distance of a snapped contact point touch it; their distinct normals
+#: average to the contact normal (the bisector at an edge, the diagonal at a corner).
+#: 1e-7 m is far below any mesh feature and far above float64 rounding at object scale.
+TOUCH_TOL = 1.0e-7
+#: Relative asymmetry allowed in a difference matrix (issue 3: "beyond 1e-9 relative").
+SYMMETRY_RTOL = 1e-9
+
+# --- Randomness -----------------------------------------------------------------------------
+#: Seed used when a run is given none (the paper's date of publication, 2018-01-04), recorded
+#: in the run manifest so a run is reproducible.
+DEFAULT_SEED = 20180104

@@ -1,0 +1,110 @@
+"""Contact frames (DESIGN.md conventions) and rigid transforms.
+
+A contact frame is a rotation ``R`` whose columns are ``X^F, Y^F, Z^F``:
+
+- ``Z^F`` points from the fingertip into the object: minus the object's outward normal;
+- ``Y^F`` is the finger pointing direction ``t`` made orthogonal to ``Z^F``;
+- ``X^F = Y^F × Z^F`` (so ``det R = +1``, right-handed).
+
+A point goes into the frame by ``R.T @ (p - c)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from tipforge.checks import FloatArray, check_points, check_vector
+from tipforge.defaults import PARALLEL_TOL
+from tipforge.errors import GeometryError
+
+
+def contact_frame(normal: ArrayLike, pointing: ArrayLike) -> FloatArray:
+    """Contact frame of a contact with outward surface ``normal`` and pointing direction.
+
+    Parameters
+    ----------
+    normal : (3,) float
+        The object's outward surface normal at the contact (any non-zero length).
+    pointing : (3,) float
+        The finger pointing direction ``t``; must not be parallel to ``normal``.
+
+    Returns
+    -------
+    R : (3, 3) float
+        Columns ``X^F, Y^F, Z^F``; orthonormal, ``det R = 1``, ``Z^F = -normal/|normal|``.
+    """
+    n = check_vector(normal, "normal")
+    t = check_vector(pointing, "pointing")
+    frames = contact_frames(n[None, :], t[None, :])
+    return frames[0]
+
+
+def contact_frames(normals: ArrayLike, pointings: ArrayLike) -> FloatArray:
+    """Vectorised :func:`contact_frame`: (n, 3) normals and pointings to (n, 3, 3) frames."""
+    n = check_points(normals, "normals")
+    t = check_points(pointings, "pointings")
+    if n.shape != t.shape:
+        raise GeometryError(
+            f"Expected normals and pointings of the same shape, got {n.shape} and {t.shape}"
+        )
+    n_len = np.linalg.norm(n, axis=1)
+    t_len = np.linalg.norm(t, axis=1)
+    for name, length, arr in (("normal", n_len, n), ("pointing", t_len, t)):
+        if np.any(length == 0.0):
+            bad = int(np.flatnonzero(length == 0.0)[0])
+            raise GeometryError(f"Expected a non-zero {name}, got {arr[bad].tolist()}")
+    z = -n / n_len[:, None]
+    y = t - np.sum(t * z, axis=1)[:, None] * z
+    y_len = np.linalg.norm(y, axis=1)
+    parallel = y_len <= PARALLEL_TOL * t_len
+    if np.any(parallel):
+        bad = int(np.flatnonzero(parallel)[0])
+        raise GeometryError(
+            f"Expected a pointing direction not parallel to the normal, got pointing "
+            f"{t[bad].tolist()} and normal {n[bad].tolist()}"
+        )
+    y = y / y_len[:, None]
+    x = np.cross(y, z)
+    return np.stack([x, y, z], axis=2)
+
+
+def to_frame(points: ArrayLike, center: ArrayLike, frame: ArrayLike) -> FloatArray:
+    """Express world ``points`` (n, 3) in the frame ``(center, frame)``: ``R.T @ (p - c)``."""
+    p = check_points(points)
+    c = check_vector(center, "center", nonzero=False)
+    r = np.asarray(frame, dtype=np.float64)
+    if r.shape != (3, 3):
+        raise GeometryError(f"Expected frame with shape (3, 3), got {r.shape}")
+    return (p - c) @ r
+
+
+def from_frame(points: ArrayLike, center: ArrayLike, frame: ArrayLike) -> FloatArray:
+    """Inverse of :func:`to_frame`: frame coordinates (n, 3) back to world, ``c + R @ q``."""
+    q = check_points(points)
+    c = check_vector(center, "center", nonzero=False)
+    r = np.asarray(frame, dtype=np.float64)
+    return q @ r.T + c
+
+
+def rotation_about(axis: ArrayLike, angle: float) -> FloatArray:
+    """Rotation matrix (3, 3) of ``angle`` radians about ``axis`` (Rodrigues' formula)."""
+    a = check_vector(axis, "axis")
+    a = a / np.linalg.norm(a)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def random_rotation(rng: np.random.Generator | int | None = None) -> FloatArray:
+    """A uniformly distributed rotation (3, 3) from a normalised Gaussian quaternion."""
+    g = np.random.default_rng(rng)
+    q = g.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )

@@ -1,0 +1,88 @@
+"""Catalog objects to meshes: procedural shapes (trimesh primitives, manifold3d booleans) and
+mesh files."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from tipforge.catalog import CatalogObject
+from tipforge.errors import GeometryError
+from tipforge.sampling import check_mesh
+
+
+def _primitive(spec: dict[str, Any]) -> trimesh.Trimesh:
+    kind = spec["type"]
+    if kind == "box":
+        mesh = trimesh.creation.box(extents=spec["extents"])
+    elif kind == "sphere":
+        mesh = trimesh.creation.icosphere(subdivisions=spec["subdivisions"],
+                                          radius=spec["radius"])
+    elif kind == "ellipsoid":
+        mesh = trimesh.creation.icosphere(subdivisions=spec["subdivisions"], radius=1.0)
+        mesh.apply_scale(spec["radii"])
+    elif kind == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=spec["radius"], height=spec["height"],
+                                         sections=spec["sections"])
+    elif kind == "prism":
+        mesh = trimesh.creation.cylinder(radius=spec["radius"], height=spec["height"],
+                                         sections=spec["sides"])
+    elif kind == "cone":
+        mesh = trimesh.creation.cone(radius=spec["radius"], height=spec["height"],
+                                     sections=spec["sections"])
+    elif kind == "capsule":
+        mesh = trimesh.creation.capsule(radius=spec["radius"], height=spec["height"],
+                                        count=[spec["sections"], spec["sections"]])
+    elif kind == "torus":
+        mesh = trimesh.creation.torus(major_radius=spec["major_radius"],
+                                      minor_radius=spec["minor_radius"],
+                                      major_sections=spec["sections"],
+                                      minor_sections=max(3, spec["sections"] // 2))
+    elif kind in ("union", "difference", "intersection"):
+        parts = [build_shape(p) for p in spec["parts"]]
+        op = getattr(trimesh.boolean, kind)
+        mesh = op(parts, engine="manifold")
+    else:  # the catalog schema admits only the kinds above
+        raise GeometryError(f"unknown shape type {kind!r}")
+    return mesh
+
+
+def build_shape(spec: dict[str, Any]) -> trimesh.Trimesh:
+    """A validated shape mapping (see :mod:`tipforge.catalog`) to a watertight mesh."""
+    mesh = _primitive(spec)
+    if "rotate" in spec:
+        r = spec["rotate"]
+        mesh.apply_transform(trimesh.transformations.rotation_matrix(
+            np.deg2rad(r["degrees"]), r["axis"]))
+    if "translate" in spec:
+        mesh.apply_translation(spec["translate"])
+    return mesh
+
+
+def build_mesh(obj: CatalogObject) -> trimesh.Trimesh:
+    """The mesh of a catalog object, in metres; checked by :func:`check_mesh`.
+
+    Raises ``GeometryError`` naming the object when the file cannot be read or the mesh is
+    empty or degenerate.
+    """
+    if obj.shape is not None:
+        mesh = build_shape(obj.shape)
+    elif obj.mesh is not None:
+        try:
+            loaded = trimesh.load(obj.mesh.path, force="mesh")
+        except Exception as exc:  # trimesh raises many types for unreadable files
+            raise GeometryError(
+                f"object {obj.name!r}: cannot read mesh file {str(obj.mesh.path)!r}: {exc}"
+            ) from exc
+        if not isinstance(loaded, trimesh.Trimesh):
+            raise GeometryError(
+                f"object {obj.name!r}: mesh file {str(obj.mesh.path)!r} holds no triangle mesh"
+            )
+        mesh = loaded
+        if obj.mesh.scale != 1.0:
+            mesh.apply_scale(obj.mesh.scale)
+    else:
+        raise GeometryError(f"object {obj.name!r} has neither a shape nor a mesh")
+    return check_mesh(mesh, f"mesh of object {obj.name!r}")

@@ -1,0 +1,83 @@
+"""The pipeline's stages as plain functions: one step of work plus its persistence.
+
+Each stage reads its inputs from the run directory (or the catalog), calls the core, and writes
+one table. The command line runs them in order without Prefect; the Prefect tasks wrap the same
+functions, so the work and its storage are defined once.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from tipforge import store
+from tipforge.catalog import Catalog
+from tipforge.contact import TipShape, difference_matrix
+from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
+from tipforge.training import catalog_areas
+
+
+@dataclass(frozen=True)
+class DesignParams:
+    """Parameters of the design stage (recorded in the manifest); defaults in ``defaults``."""
+
+    tip: TipShape = field(default_factory=TipShape)
+    density: float = SAMPLING_DENSITY
+    seed: int = DEFAULT_SEED
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
+    """A fresh ``root/<prefix>-<UTC timestamp>`` directory (suffixed if it exists)."""
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / f"{prefix}-{stamp}"
+    path, k = base, 1
+    while path.exists():
+        path = base.with_name(f"{base.name}-{k}")
+        k += 1
+    path.mkdir(parents=True)
+    return path
+
+
+def extract_training_areas(catalog: Catalog, run_dir: Path, params: DesignParams,
+                           progress: Callable[[str], None] | None = None) -> Path:
+    """Training contact areas of every example grasp → ``contact_areas.parquet``."""
+    areas = catalog_areas(catalog, params.tip, params.density, params.seed, progress)
+    return store.write_table(run_dir, "contact_areas", store.areas_table(areas))
+
+
+def compute_differences(run_dir: Path) -> Path:
+    """The difference matrix of the stored contact areas → ``differences.parquet``."""
+    areas = store.areas_from_table(store.read_table(run_dir, "contact_areas"))
+    gamma = difference_matrix([a.area for a in areas])
+    return store.write_table(run_dir, "differences", store.differences_table(gamma))
+
+
+def manifest(catalogs: dict[str, Catalog], params: dict[str, Any], timings: dict[str, float],
+             stages_missing: list[str]) -> dict[str, Any]:
+    """A run manifest: parameters, seeds, catalog digests, versions, git revision, timings."""
+    return {
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "catalogs": {k: {"name": c.name, "path": str(c.path), "sha256": c.digest}
+                     for k, c in catalogs.items()},
+        "parameters": params,
+        "seed": params.get("design", {}).get("seed"),
+        "versions": store.package_versions(),
+        "git_revision": store.git_revision(),
+        "timings_s": timings,
+        "stages_not_implemented": stages_missing,
+    }
+
+
+def timed(timings: dict[str, float], name: str, fn: Callable[[], Any]) -> Any:
+    """Run ``fn`` and record its wall time in seconds under ``name``."""
+    t0 = time.perf_counter()
+    out = fn()
+    timings[name] = round(time.perf_counter() - t0, 4)
+    return out

@@ -1,0 +1,271 @@
+"""The run store: one Parquet schema per table, atomic writes, the run manifest.
+
+A run directory holds ``<table>.parquet`` files and ``manifest.json``. Every write goes to a
+temporary name in the same directory and is renamed into place (``os.replace`` is atomic on
+POSIX), so a reader never sees half a table and a crash never destroys the previous version.
+Tables are plain Parquet: pyarrow, pandas or DuckDB read them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from tipforge.checks import FloatArray
+from tipforge.errors import StoreError
+
+VEC3 = pa.list_(pa.float64(), 3)
+POINTS = pa.list_(VEC3)
+
+
+def _schema(*fields: tuple[str, pa.DataType, bool], doc: str) -> pa.Schema:
+    return pa.schema([pa.field(n, t, nullable=nullable) for n, t, nullable in fields],
+                     metadata={"doc": doc})
+
+
+#: Every table of a run, defined once. Non-nullable fields must be filled.
+SCHEMAS: dict[str, pa.Schema] = {
+    "contact_areas": _schema(
+        ("area_id", pa.int32(), False),
+        ("object", pa.string(), False),
+        ("grasp", pa.string(), False),
+        ("finger", pa.int8(), False),
+        ("label", pa.string(), False),
+        ("center", VEC3, False),
+        ("normal", VEC3, False),
+        ("pointing", VEC3, False),
+        ("frame", pa.list_(pa.float64(), 9), False),
+        ("n_points", pa.int32(), False),
+        ("points", POINTS, False),
+        doc="Training contact areas (eq. 1-2): points in the contact frame, metres; "
+            "frame is the row-major 3x3 rotation with columns X^F, Y^F, Z^F.",
+    ),
+    "differences": _schema(
+        ("i", pa.int32(), False),
+        ("j", pa.int32(), False),
+        ("gamma", pa.float64(), False),
+        doc="Difference matrix γ (eq. 3) in long form, every ordered pair i != j, m².",
+    ),
+}
+
+
+def check_table(name: str, table: pa.Table) -> pa.Table:
+    """Return ``table`` cast to the schema of ``name``; raise ``StoreError`` if it does not fit."""
+    if name not in SCHEMAS:
+        raise StoreError(f"unknown table {name!r} (known: {', '.join(sorted(SCHEMAS))})")
+    schema = SCHEMAS[name]
+    got, want = set(table.column_names), set(schema.names)
+    if got != want:
+        extra, missing = sorted(got - want), sorted(want - got)
+        raise StoreError(f"table {name!r}: columns differ from the schema "
+                         f"(missing {missing}, unexpected {extra})")
+    try:
+        table = table.select(schema.names).cast(schema)
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as exc:
+        raise StoreError(f"table {name!r}: does not fit its schema: {exc}") from exc
+    for f in schema:
+        if not f.nullable and table.column(f.name).null_count:
+            raise StoreError(f"table {name!r}: column {f.name!r} has "
+                             f"{table.column(f.name).null_count} missing values")
+    return table.replace_schema_metadata(schema.metadata)
+
+
+def _atomic_write_bytes(path: Path, write: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_table(run_dir: str | Path, name: str, table: pa.Table) -> Path:
+    """Validate ``table`` against its schema and write ``run_dir/name.parquet`` atomically."""
+    checked = check_table(name, table)
+    path = Path(run_dir) / f"{name}.parquet"
+    _atomic_write_bytes(path, lambda tmp: pq.write_table(checked, tmp))
+    return path
+
+
+def read_table(run_dir: str | Path, name: str) -> pa.Table:
+    """Read ``run_dir/name.parquet`` and check it against its schema."""
+    path = Path(run_dir) / f"{name}.parquet"
+    if not path.is_file():
+        raise StoreError(f"table {name!r} not found in run directory {str(run_dir)!r}")
+    return check_table(name, pq.read_table(path))
+
+
+def points_array(arrays: Sequence[np.ndarray]) -> pa.Array:
+    """A list<fixed_size_list<float64, 3>> Arrow array from (n_i, 3) float arrays."""
+    counts = np.array([len(a) for a in arrays], dtype=np.int32)
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    flat = (np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1) for a in arrays])
+            if arrays else np.zeros(0))
+    values = pa.FixedSizeListArray.from_arrays(pa.array(flat, pa.float64()), 3)
+    return pa.ListArray.from_arrays(pa.array(offsets, pa.int32()), values)
+
+
+def points_from_column(column: pa.ChunkedArray | pa.Array) -> list[FloatArray]:
+    """Inverse of :func:`points_array`: one (n_i, 3) float array per row (exact float64)."""
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    offsets = arr.offsets.to_numpy()
+    flat = arr.flatten().flatten().to_numpy(zero_copy_only=False).reshape(-1, 3)
+    base = offsets[0]
+    return [flat[a - base:b - base].copy() for a, b in zip(offsets[:-1], offsets[1:],
+                                                           strict=True)]
+
+
+def vectors_from_column(column: pa.ChunkedArray | pa.Array, width: int = 3) -> FloatArray:
+    """A fixed-size-list column as an (n, width) float array."""
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    return arr.flatten().to_numpy(zero_copy_only=False).reshape(-1, width)
+
+
+def differences_table(gamma: np.ndarray) -> pa.Table:
+    """The (N, N) difference matrix as the long-form ``differences`` table (all i != j)."""
+    g = np.asarray(gamma, dtype=np.float64)
+    i, j = np.nonzero(~np.eye(len(g), dtype=bool))
+    return pa.table({"i": pa.array(i, pa.int32()), "j": pa.array(j, pa.int32()),
+                     "gamma": pa.array(g[i, j], pa.float64())})
+
+
+def gamma_from_table(table: pa.Table, n: int | None = None) -> FloatArray:
+    """The ``differences`` table back as an (N, N) matrix (zero diagonal)."""
+    i = table.column("i").to_numpy()
+    j = table.column("j").to_numpy()
+    size = int(n) if n is not None else (int(max(i.max(), j.max())) + 1 if len(i) else 0)
+    out = np.zeros((size, size), dtype=np.float64)
+    out[i, j] = table.column("gamma").to_numpy()
+    return out
+
+
+# --- manifest ---------------------------------------------------------------------------------
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages a run's numbers depend on."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for pkg in ("tipforge", "numpy", "scipy", "trimesh", "manifold3d", "pyarrow", "pandas",
+                "open3d-cpu", "open3d", "prefect", "prefect-dask"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def git_revision(path: str | Path | None = None) -> str | None:
+    """The git commit of the project checkout (``None`` outside a repository)."""
+    where = Path(path) if path is not None else Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True,
+                             text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    rev = out.stdout.strip()
+    if out.returncode != 0 or not rev:
+        return None
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=where,
+                           capture_output=True, text=True, timeout=10, check=False)
+    return rev + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_manifest(run_dir: str | Path, manifest: Mapping[str, Any]) -> Path:
+    """Write ``run_dir/manifest.json`` atomically (sorted keys, UTF-8)."""
+    path = Path(run_dir) / "manifest.json"
+    text = json.dumps(_jsonable(manifest), indent=2, sort_keys=True, ensure_ascii=False) + "\n"
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_text(text, encoding="utf-8")
+
+    _atomic_write_bytes(path, write)
+    return path
+
+
+def read_manifest(run_dir: str | Path) -> dict[str, Any]:
+    """Read ``run_dir/manifest.json``."""
+    path = Path(run_dir) / "manifest.json"
+    if not path.is_file():
+        raise StoreError(f"no manifest.json in run directory {str(run_dir)!r}")
+    result: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    return result
+
+
+# --- contact areas ----------------------------------------------------------------------------
+
+def areas_table(areas: Sequence[Any]) -> pa.Table:
+    """Training areas (:class:`tipforge.training.TrainingArea`) as the ``contact_areas`` table."""
+    def vec(rows: list[np.ndarray], width: int = 3) -> pa.Array:
+        flat = np.asarray(rows, dtype=np.float64).reshape(-1)
+        return pa.FixedSizeListArray.from_arrays(pa.array(flat, pa.float64()), width)
+
+    return pa.table({
+        "area_id": pa.array([a.area_id for a in areas], pa.int32()),
+        "object": pa.array([a.object for a in areas], pa.string()),
+        "grasp": pa.array([a.grasp for a in areas], pa.string()),
+        "finger": pa.array([a.finger for a in areas], pa.int8()),
+        "label": pa.array([a.label for a in areas], pa.string()),
+        "center": vec([a.center for a in areas]),
+        "normal": vec([a.normal for a in areas]),
+        "pointing": vec([a.pointing for a in areas]),
+        "frame": vec([a.area.frame.reshape(-1) for a in areas], 9),
+        "n_points": pa.array([len(a.area.points) for a in areas], pa.int32()),
+        "points": points_array([a.area.points for a in areas]),
+    })
+
+
+def areas_from_table(table: pa.Table) -> list[Any]:
+    """The ``contact_areas`` table back as training areas (identical float64 arrays).
+
+    ``ContactArea.indices`` (rows of the sampled cloud) are not stored; they come back empty.
+    """
+    from tipforge.contact import ContactArea
+    from tipforge.training import TrainingArea
+
+    points = points_from_column(table.column("points"))
+    centers = vectors_from_column(table.column("center"))
+    normals = vectors_from_column(table.column("normal"))
+    pointings = vectors_from_column(table.column("pointing"))
+    frames = vectors_from_column(table.column("frame"), 9).reshape(-1, 3, 3)
+    cols = {k: table.column(k).to_pylist() for k in ("area_id", "object", "grasp", "finger",
+                                                    "label")}
+    return [
+        TrainingArea(
+            area_id=cols["area_id"][k], object=cols["object"][k], grasp=cols["grasp"][k],
+            finger=cols["finger"][k], label=cols["label"][k], center=centers[k],
+            normal=normals[k], pointing=pointings[k],
+            area=ContactArea(points=points[k], center=centers[k], frame=frames[k],
+                             indices=np.zeros(0, dtype=np.int64)),
+        )
+        for k in range(table.num_rows)
+    ]
