@@ -212,7 +212,8 @@ def difference_pairs(
         sel = order[(jobs_tgt[order] == target) & ~same[order]]
         sources = [pts[s] for s in jobs_src[sel]]
         stacked = np.concatenate(sources)
-        _, idx = cKDTree(pts[target]).query(stacked)
+        # All cores for a big batch; below ~20 k points thread start-up costs more than it saves.
+        _, idx = cKDTree(pts[target]).query(stacked, workers=-1 if len(stacked) > 20_000 else 1)
         sq = (stacked[:, 2] - pts[target][idx, 2]) ** 2
         starts = np.cumsum([0] + [len(s) for s in sources[:-1]])
         means = np.add.reduceat(sq, starts) / sizes[jobs_src[sel]]

@@ -121,7 +121,7 @@ def load_point_cloud(path: str | Path, orient_towards_outside: bool = True) -> P
         raise GeometryError(f"Point cloud file {str(p)!r} does not exist")
     if p.suffix.lower() not in {".ply", ".pcd"}:
         raise GeometryError(f"Expected a .ply or .pcd point cloud, got {p.name!r}")
-    cloud = o3d.io.read_point_cloud(str(p))
+    cloud = o3d.io.read_point_cloud(p)
     points = np.asarray(cloud.points, dtype=np.float64)
     if len(points) == 0:
         raise GeometryError(f"Point cloud file {str(p)!r} holds no points")

@@ -8,6 +8,7 @@ Tables are plain Parquet: pyarrow, pandas or DuckDB read them.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import platform
@@ -69,14 +70,14 @@ def check_table(name: str, table: pa.Table) -> pa.Table:
         extra, missing = sorted(got - want), sorted(want - got)
         raise StoreError(f"table {name!r}: columns differ from the schema "
                          f"(missing {missing}, unexpected {extra})")
-    try:
-        table = table.select(schema.names).cast(schema)
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as exc:
-        raise StoreError(f"table {name!r}: does not fit its schema: {exc}") from exc
     for f in schema:
         if not f.nullable and table.column(f.name).null_count:
             raise StoreError(f"table {name!r}: column {f.name!r} has "
                              f"{table.column(f.name).null_count} missing values")
+    try:
+        table = table.select(schema.names).cast(schema)
+    except (pa.ArrowException, ValueError, TypeError) as exc:
+        raise StoreError(f"table {name!r}: does not fit its schema: {exc}") from exc
     return table.replace_schema_metadata(schema.metadata)
 
 
@@ -126,8 +127,7 @@ def points_from_column(column: pa.ChunkedArray | pa.Array) -> list[FloatArray]:
     offsets = arr.offsets.to_numpy()
     flat = arr.flatten().flatten().to_numpy(zero_copy_only=False).reshape(-1, 3)
     base = offsets[0]
-    return [flat[a - base:b - base].copy() for a, b in zip(offsets[:-1], offsets[1:],
-                                                           strict=True)]
+    return [flat[a - base:b - base].copy() for a, b in itertools.pairwise(offsets)]
 
 
 def vectors_from_column(column: pa.ChunkedArray | pa.Array, width: int = 3) -> FloatArray:

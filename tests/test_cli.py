@@ -1,0 +1,48 @@
+from __future__ import annotations
+
+from typer.testing import CliRunner
+
+from tipforge import store
+from tipforge.cli import app
+
+runner = CliRunner()
+
+
+def test_run_writes_areas_and_differences(tmp_path):
+    result = runner.invoke(app, ["run", "--runs-root", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    (run_dir,) = list(tmp_path.iterdir())
+    assert f"output: {run_dir}" in result.output
+    areas = store.read_table(run_dir, "contact_areas")
+    diffs = store.read_table(run_dir, "differences")
+    assert areas.num_rows == 12 and diffs.num_rows == 12 * 11
+    manifest = store.read_manifest(run_dir)
+    assert manifest["parameters"]["design"]["seed"] == manifest["seed"]
+    assert len(manifest["catalogs"]["training"]["sha256"]) == 64
+
+
+def test_catalog_check_and_bad_catalog(tmp_path):
+    ok = runner.invoke(app, ["catalog", "check"])
+    assert ok.exit_code == 0, ok.output
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("catalog: x\nobjects:\n  - name: a\n    shape: {type: box, extents: [1, 1]}\n")
+    result = runner.invoke(app, ["catalog", "check", str(bad)])
+    assert result.exit_code == 2
+    assert "expected a list of 3 numbers" in result.output
+    assert "Traceback" not in result.output
+
+
+def test_help_everywhere():
+    for args in (["--help"], ["run", "--help"], ["catalog", "--help"],
+                 ["catalog", "check", "--help"]):
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0 and "Usage" in result.output
+
+
+def test_core_and_cli_import_without_prefect():
+    import subprocess
+    import sys
+
+    code = ("import sys, tipforge, tipforge.cli, tipforge.stages, tipforge.store; "
+            "assert not [m for m in sys.modules if m.startswith('prefect')], 'prefect loaded'")
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,0 +1,77 @@
+from __future__ import annotations
+
+import duckdb
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from tipforge import store
+from tipforge.catalog import load_catalog, shipped_catalog
+from tipforge.contact import TipShape
+from tipforge.errors import StoreError
+from tipforge.training import catalog_areas
+
+
+@pytest.fixture(scope="module")
+def training_areas():
+    return catalog_areas(load_catalog(shipped_catalog("training")), TipShape(), 1e6, seed=7)
+
+
+def test_contact_areas_round_trip(tmp_path, training_areas):
+    path = store.write_table(tmp_path, "contact_areas", store.areas_table(training_areas))
+    back = store.areas_from_table(store.read_table(tmp_path, "contact_areas"))
+    assert path.name == "contact_areas.parquet"
+    assert len(back) == len(training_areas) == 12
+    for a, b in zip(training_areas, back, strict=True):
+        assert (a.area_id, a.object, a.grasp, a.finger, a.label) == (
+            b.area_id, b.object, b.grasp, b.finger, b.label)
+        assert np.array_equal(a.area.points, b.area.points)
+        assert np.array_equal(a.area.frame, b.area.frame)
+        for k in ("center", "normal", "pointing"):
+            assert np.array_equal(getattr(a, k), getattr(b, k))
+
+
+def test_differences_round_trip_and_duckdb(tmp_path, rng):
+    g = rng.random((7, 7))
+    g = g + g.T
+    np.fill_diagonal(g, 0)
+    path = store.write_table(tmp_path, "differences", store.differences_table(g))
+    assert np.array_equal(store.gamma_from_table(store.read_table(tmp_path, "differences")), g)
+    rows = duckdb.sql(f"select i, j, gamma from '{path}' where i = 2 and j = 5").fetchall()
+    assert rows == [(2, 5, g[2, 5])]
+    assert duckdb.sql(f"select count(*) from '{path}'").fetchall() == [(42,)]
+
+
+def test_duckdb_reads_contact_area_points(tmp_path, training_areas):
+    path = store.write_table(tmp_path, "contact_areas", store.areas_table(training_areas))
+    n, first = duckdb.sql(
+        f"select n_points, points[1] from '{path}' where area_id = 3").fetchall()[0]
+    assert n == len(training_areas[3].area.points)
+    assert np.allclose(first, training_areas[3].area.points[0])
+
+
+def test_schema_violations_are_refused_and_keep_the_stored_table(tmp_path, rng):
+    g = np.ones((3, 3)) - np.eye(3)
+    store.write_table(tmp_path, "differences", store.differences_table(g))
+    before = (tmp_path / "differences.parquet").read_bytes()
+    bad = [
+        pa.table({"i": [0], "j": [1]}),
+        pa.table({"i": [0], "j": [1], "gamma": ["high"]}),
+        pa.table({"i": [0], "j": [1], "gamma": [None]}, schema=pa.schema(
+            [("i", pa.int32()), ("j", pa.int32()), ("gamma", pa.float64())])),
+    ]
+    for table in bad:
+        with pytest.raises(StoreError, match="differences"):
+            store.write_table(tmp_path, "differences", table)
+    with pytest.raises(StoreError, match="unknown table"):
+        store.write_table(tmp_path, "nonsense", bad[0])
+    assert (tmp_path / "differences.parquet").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["differences.parquet"]
+
+
+def test_manifest_round_trip(tmp_path):
+    m = {"parameters": {"density": 1e6, "tip": {"width": 0.02}}, "seed": np.int64(3)}
+    store.write_manifest(tmp_path, m)
+    back = store.read_manifest(tmp_path)
+    assert back == {"parameters": {"density": 1e6, "tip": {"width": 0.02}}, "seed": 3}
+    assert "numpy" in store.package_versions()
