@@ -16,6 +16,8 @@ def test_run_writes_areas_and_differences(tmp_path):
     areas = store.read_table(run_dir, "contact_areas")
     diffs = store.read_table(run_dir, "differences")
     assert areas.num_rows == 12 and diffs.num_rows == 12 * 11
+    assert store.read_table(run_dir, "primitives").num_rows == 12
+    assert "contact primitives: K = 3" in result.output
     manifest = store.read_manifest(run_dir)
     assert manifest["parameters"]["design"]["seed"] == manifest["seed"]
     assert len(manifest["catalogs"]["training"]["sha256"]) == 64

@@ -75,3 +75,22 @@ def test_manifest_round_trip(tmp_path):
     back = store.read_manifest(tmp_path)
     assert back == {"parameters": {"density": 1e6, "tip": {"width": 0.02}}, "seed": 3}
     assert "numpy" in store.package_versions()
+
+
+def test_elbow_and_primitives_round_trip(tmp_path):
+    from tipforge.clustering import elbow
+
+    rng = np.random.default_rng(0)
+    a = rng.random((6, 6))
+    g = a + a.T
+    np.fill_diagonal(g, 0)
+    e = elbow(g, 6)
+    store.write_table(tmp_path, "elbow", store.elbow_table(e))
+    store.write_table(tmp_path, "primitives", store.primitives_table(range(6), e.best.labels,
+                                                                      e.chosen))
+    rows = store.read_table(tmp_path, "elbow").to_pylist()
+    assert [r["k"] for r in rows] == list(range(1, 7))
+    assert rows[-1]["w"] is None  # K = N: no pairs, W undefined
+    assert [r["chosen"] for r in rows].count(True) == 1
+    prim = store.read_table(tmp_path, "primitives")
+    assert prim.column("primitive").to_pylist() == e.best.labels.tolist()

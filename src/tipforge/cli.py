@@ -33,6 +33,8 @@ def run(
     = Path("runs"),
     seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
     density: Annotated[float, typer.Option(help="Surface samples per m²")] = SAMPLING_DENSITY,
+    k: Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
+    = None,
 ) -> None:
     """Run the pipeline on the shipped catalogs and print where its output is.
 
@@ -42,7 +44,7 @@ def run(
 
     try:
         cat = load_catalog(training or shipped_catalog("training"))
-        params = stages.DesignParams(density=density, seed=seed)
+        params = stages.DesignParams(density=density, seed=seed, k=k)
         run_dir = stages.new_run_dir(runs_root)
         timings: dict[str, float] = {}
         objects = [o for o in cat.objects if o.grasps]
@@ -57,12 +59,19 @@ def run(
             cat, run_dir, params, progress))
         diff_path = stages.timed(timings, "differences",
                                  lambda: stages.compute_differences(run_dir))
-        missing = ["clustering", "fingertip design", "grasp planning", "stability", "report"]
+        prim_path = stages.timed(timings, "clustering",
+                                 lambda: stages.cluster_primitives(run_dir, params))
+        missing = ["fingertip design", "grasp planning", "stability", "report"]
         store.write_manifest(run_dir, stages.manifest(
             {"training": cat}, {"design": params.as_dict()}, timings, missing))
         n = store.read_table(run_dir, "contact_areas").num_rows
         typer.echo(f"  {n} contact areas: {areas_path}")
         typer.echo(f"  difference matrix ({n} × {n}): {diff_path}")
+        elbow_rows = store.read_table(run_dir, "elbow").to_pylist()
+        chosen = next(r for r in elbow_rows if r["chosen"])
+        typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
+                   f"({'proven optimal' if chosen['optimal'] else chosen['status']}): "
+                   f"{prim_path}")
         typer.echo(f"  not implemented yet: {', '.join(missing)}")
         typer.echo(f"output: {run_dir}")
     except TipforgeError as exc:

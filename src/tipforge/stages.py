@@ -16,6 +16,7 @@ from typing import Any
 
 from tipforge import store
 from tipforge.catalog import Catalog
+from tipforge.clustering import ClusteringError, elbow
 from tipforge.contact import TipShape, difference_matrix
 from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
 from tipforge.training import catalog_areas
@@ -28,6 +29,12 @@ class DesignParams:
     tip: TipShape = field(default_factory=TipShape)
     density: float = SAMPLING_DENSITY
     seed: int = DEFAULT_SEED
+    #: Largest K on the elbow curve; the paper found K = 3 or 4, 8 leaves room past the knee.
+    k_max: int = 8
+    #: Clustering method for every K ("exact" proves optimality; "heuristic" for large N).
+    clustering: str = "exact"
+    #: Fix K instead of taking the knee (None: the elbow decides).
+    k: int | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -57,6 +64,26 @@ def compute_differences(run_dir: Path) -> Path:
     areas = store.areas_from_table(store.read_table(run_dir, "contact_areas"))
     gamma = difference_matrix([a.area for a in areas])
     return store.write_table(run_dir, "differences", store.differences_table(gamma))
+
+
+def cluster_primitives(run_dir: Path, params: DesignParams) -> Path:
+    """Elbow curve and chosen assignment from the stored differences → ``elbow.parquet``,
+    ``primitives.parquet``."""
+    areas = store.read_table(run_dir, "contact_areas")
+    n = areas.num_rows
+    gamma = store.gamma_from_table(store.read_table(run_dir, "differences"), n)
+    if params.k is not None and not 1 <= params.k <= n:
+        raise ClusteringError(f"Expected the fixed number of primitives k in [1, {n}] (the "
+                              f"number of contact areas), got {params.k}")
+    k_max = min(max(params.k_max, params.k or 0), n)
+    result = elbow(gamma, k_max, method=params.clustering, rng=params.seed)
+    if params.k is not None:
+        result = type(result)(ks=result.ks, w=result.w, clusterings=result.clusterings,
+                              chosen=params.k)
+    store.write_table(run_dir, "elbow", store.elbow_table(result))
+    ids = areas.column("area_id").to_pylist()
+    return store.write_table(run_dir, "primitives",
+                             store.primitives_table(ids, result.best.labels, result.chosen))
 
 
 def manifest(catalogs: dict[str, Catalog], params: dict[str, Any], timings: dict[str, float],

@@ -57,6 +57,28 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("gamma", pa.float64(), False),
         doc="Difference matrix γ (eq. 3) in long form, every ordered pair i != j, m².",
     ),
+    "elbow": _schema(
+        ("k", pa.int32(), False),
+        ("w", pa.float64(), True),
+        ("cost", pa.float64(), False),
+        ("lower_bound", pa.float64(), False),
+        ("optimal", pa.bool_(), False),
+        ("status", pa.string(), False),
+        ("method", pa.string(), False),
+        ("expanded", pa.int64(), False),
+        ("seconds", pa.float64(), False),
+        ("chosen", pa.bool_(), False),
+        doc="Elbow curve: per K the clustering's cost Σ_k Γ(Q_k) (m², ordered pairs), the mean "
+            "pairwise in-class difference W (null when no class has a pair), whether the cost "
+            "is proven optimal, and the K the knee rule chose.",
+    ),
+    "primitives": _schema(
+        ("area_id", pa.int32(), False),
+        ("primitive", pa.int32(), False),
+        ("k", pa.int32(), False),
+        doc="The chosen assignment of contact areas to contact primitives (classes numbered by "
+            "first appearance).",
+    ),
 }
 
 
@@ -269,3 +291,30 @@ def areas_from_table(table: pa.Table) -> list[Any]:
         )
         for k in range(table.num_rows)
     ]
+
+
+def elbow_table(result: Any) -> pa.Table:
+    """A :class:`tipforge.clustering.Elbow` as the ``elbow`` table."""
+    cl = result.clusterings
+    w = [None if not np.isfinite(x) else float(x) for x in result.w]
+    return pa.table({
+        "k": pa.array([c.k for c in cl], pa.int32()),
+        "w": pa.array(w, pa.float64()),
+        "cost": pa.array([c.cost for c in cl], pa.float64()),
+        "lower_bound": pa.array([c.lower_bound for c in cl], pa.float64()),
+        "optimal": pa.array([c.optimal for c in cl], pa.bool_()),
+        "status": pa.array([c.status for c in cl], pa.string()),
+        "method": pa.array([c.method for c in cl], pa.string()),
+        "expanded": pa.array([c.expanded for c in cl], pa.int64()),
+        "seconds": pa.array([c.seconds for c in cl], pa.float64()),
+        "chosen": pa.array([c.k == result.chosen for c in cl], pa.bool_()),
+    })
+
+
+def primitives_table(area_ids: Sequence[int], labels: np.ndarray, k: int) -> pa.Table:
+    """The chosen assignment as the ``primitives`` table."""
+    return pa.table({
+        "area_id": pa.array(list(area_ids), pa.int32()),
+        "primitive": pa.array(np.asarray(labels), pa.int32()),
+        "k": pa.array([k] * len(area_ids), pa.int32()),
+    })
