@@ -292,6 +292,19 @@ class _Budget(Exception):
     pass
 
 
+class _SuffixBudget(Exception):
+    """A suffix subproblem cost more than the bound it buys is worth (see ``run``)."""
+
+
+#: A suffix subproblem may expand at most this many nodes, or as many as all suffixes before it
+#: together, whichever is more. Suffixes of similar areas with K larger than their number of
+#: distinct geometries ask to split sampling noise, which is as hard as a uniform random
+#: instance and buys almost nothing: their bound is then the next shorter suffix's (removing an
+#: area never raises the optimum). Measured: training-like N = 30, K = 4 went from over 60 s to
+#: a fraction of a second; uniform instances keep every suffix.
+SUFFIX_MIN_BUDGET = 20_000
+
+
 class _BranchAndBound:
     """Depth-first branch and bound with Russian-doll suffix bounds (see the module doc)."""
 
@@ -301,11 +314,14 @@ class _BranchAndBound:
         self.max_expansions, self.deadline = max_expansions, deadline
         self.expanded = 0
         self.suffix_opt = np.zeros(self.n + 1)
+        self.suffix_limit = np.inf
 
     def _tick(self) -> None:
         self.expanded += 1
         if self.expanded >= self.max_expansions:
             raise _Budget("max_expansions")
+        if self.expanded >= self.suffix_limit:
+            raise _SuffixBudget
         if self.expanded % 2048 == 0 and time.perf_counter() > self.deadline:
             raise _Budget("time_limit")
 
@@ -364,11 +380,13 @@ class _BranchAndBound:
         return best[0], best_lab
 
     def run(self, incumbent: np.ndarray) -> tuple[np.ndarray, float]:
-        """Suffixes N-1, N-2, ..., 0; each warm-started from the next one's solution plus the
-        new area in its cheapest class (or its own class). Returns labels and the optimum."""
+        """Suffixes N-1, N-2, ..., 1, each warm-started from the next one's solution plus the
+        new area in its cheapest class (or its own class), each within its budget; then the
+        whole problem from the better of that warm start and the heuristic's incumbent.
+        Returns labels and the optimum."""
         n, g = self.n, self.g
         lab = np.zeros(0, dtype=np.int64)
-        for start in range(n - 1, -1, -1):
+        for start in range(n - 1, 0, -1):
             row = g[start, start + 1:]
             used = int(lab.max()) + 1 if len(lab) else 0
             if used < self.k:
@@ -376,13 +394,17 @@ class _BranchAndBound:
             else:
                 first = int(np.argmin([row[lab == c].sum() for c in range(used)]))
             warm = np.concatenate([[first], lab])
-            if start == 0:
-                warm_cost = in_class_difference(g, warm)
-                if in_class_difference(g, incumbent) < warm_cost:
-                    warm = incumbent.copy()
-            opt, lab = self.solve_suffix(start, warm)
+            self.suffix_limit = self.expanded + max(SUFFIX_MIN_BUDGET, self.expanded)
+            try:
+                opt, lab = self.solve_suffix(start, warm)
+            except _SuffixBudget:
+                self.suffix_opt[1:start + 1] = self.suffix_opt[start + 1]
+                break
             self.suffix_opt[start] = opt
-        return lab, float(self.suffix_opt[0])
+        self.suffix_limit = np.inf
+        opt, lab = self.solve_suffix(0, incumbent)
+        self.suffix_opt[0] = opt
+        return lab, opt
 
 
 def _split_to_k(g: FloatArray, labels: np.ndarray, k: int) -> np.ndarray:
