@@ -18,6 +18,16 @@ def test_run_writes_areas_and_differences(tmp_path):
     assert areas.num_rows == 12 and diffs.num_rows == 12 * 11
     assert store.read_table(run_dir, "primitives").num_rows == 12
     assert "contact primitives: K = 3" in result.output
+    tips = store.read_table(run_dir, "fingertips").to_pylist()
+    assert [t["fingertip"] for t in tips] == ["I", "II", "III", "flat"]
+    assert all(t["converged"] for t in tips)
+    res = store.read_table(run_dir, "design_residuals").to_pandas()
+    assert len(res) == 24  # every area against its fingertip and against the flat one
+    mean = res.groupby(res.fingertip == "flat").rms_mm.mean()
+    assert mean[False] < mean[True] / 3  # designed fingertips fit their areas far better
+    for name in ("I", "II", "III", "flat"):
+        assert (run_dir / "fingertips" / f"{name}.stl").stat().st_size > 1000
+        assert (run_dir / "fingertips" / f"{name}.3mf").is_file()
     manifest = store.read_manifest(run_dir)
     assert manifest["parameters"]["design"]["seed"] == manifest["seed"]
     assert len(manifest["catalogs"]["training"]["sha256"]) == 64

@@ -94,3 +94,17 @@ def test_elbow_and_primitives_round_trip(tmp_path):
     assert [r["chosen"] for r in rows].count(True) == 1
     prim = store.read_table(tmp_path, "primitives")
     assert prim.column("primitive").to_pylist() == e.best.labels.tolist()
+
+
+def test_fingertips_table_round_trip(tmp_path, training_areas):
+    from tipforge.fingertip import design, flat
+
+    tip = TipShape()
+    d = design([a.area.points for a in training_areas[8:12]], tip)
+    rows = [store.fingertip_row("I", 0, d, 4), store.fingertip_row("flat", None, flat(tip), 0)]
+    store.write_table(tmp_path, "fingertips", store.rows_table("fingertips", rows))
+    back = store.read_table(tmp_path, "fingertips").to_pylist()
+    assert back[1]["primitive"] is None and back[1]["initial_objective"] is None
+    again = store.design_from_row(back[0])
+    assert np.array_equal(again.control, d.control)
+    assert again.tip == tip and again.objective == d.objective

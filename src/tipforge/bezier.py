@@ -159,3 +159,28 @@ def boundary_residual(control: ArrayLike, tip: TipShape) -> FloatArray:
     t = boundary_targets(tip, (c.shape[0] - 1, c.shape[1] - 1))
     i, j, ax = t[:, 0].astype(int), t[:, 1].astype(int), t[:, 2].astype(int)
     return c[i, j, ax] - t[:, 3]
+
+
+def bernstein_derivatives(degree: int, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Bernstein polynomials and their first and second derivatives at ``t``.
+
+    Returns three (len(t), degree + 1) arrays: ``B``, ``dB/dt``, ``d²B/dt²``, from
+    ``d/dt B_i^d = d (B_{i-1}^{d-1} - B_i^{d-1})``.
+    """
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    d = int(degree)
+    b = bernstein(d, tt)
+
+    def lower(order: int) -> FloatArray:
+        if d - order < 0:
+            return np.zeros((len(tt), 0))
+        return bernstein(d - order, tt)
+
+    def diff(x: FloatArray) -> FloatArray:
+        # (len, k) coefficients of degree k-1 → (len, k+1): x_{i-1} - x_i with zero padding
+        z = np.zeros((len(tt), 1))
+        return np.concatenate([z, x], axis=1) - np.concatenate([x, z], axis=1)
+
+    db = d * diff(lower(1)) if d >= 1 else np.zeros_like(b)
+    d2b = d * (d - 1) * diff(diff(lower(2))) if d >= 2 else np.zeros_like(b)
+    return b, db, d2b

@@ -61,7 +61,9 @@ def run(
                                  lambda: stages.compute_differences(run_dir))
         prim_path = stages.timed(timings, "clustering",
                                  lambda: stages.cluster_primitives(run_dir, params))
-        missing = ["fingertip design", "grasp planning", "stability", "report"]
+        tips_path = stages.timed(timings, "fingertips",
+                                 lambda: stages.design_fingertips(run_dir, params))
+        missing = ["grasp planning", "stability", "report"]
         store.write_manifest(run_dir, stages.manifest(
             {"training": cat}, {"design": params.as_dict()}, timings, missing))
         n = store.read_table(run_dir, "contact_areas").num_rows
@@ -72,6 +74,12 @@ def run(
         typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
                    f"({'proven optimal' if chosen['optimal'] else chosen['status']}): "
                    f"{prim_path}")
+        for r in store.read_table(run_dir, "fingertips").to_pylist():
+            if r["primitive"] is not None:
+                typer.echo(f"  fingertip {r['fingertip']}: {r['n_areas']} areas, eq. 10 "
+                           f"objective {r['objective']:.3g} m², {r['status']}")
+        typer.echo(f"  fingertip designs: {tips_path}; printable STL/3MF in "
+                   f"{run_dir / 'fingertips'}")
         typer.echo(f"  not implemented yet: {', '.join(missing)}")
         typer.echo(f"output: {run_dir}")
     except TipforgeError as exc:

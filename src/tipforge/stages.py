@@ -14,11 +14,14 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tipforge import store
 from tipforge.catalog import Catalog
 from tipforge.clustering import ClusteringError, elbow
 from tipforge.contact import TipShape, difference_matrix
 from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
+from tipforge.fingertip import Design, design, export_3mf, export_stl, flat, solid
 from tipforge.training import catalog_areas
 
 
@@ -84,6 +87,47 @@ def cluster_primitives(run_dir: Path, params: DesignParams) -> Path:
     ids = areas.column("area_id").to_pylist()
     return store.write_table(run_dir, "primitives",
                              store.primitives_table(ids, result.best.labels, result.chosen))
+
+
+ROMAN = ("I", "II", "III", "IV", "V", "VI", "VII", "VIII", "IX", "X", "XI", "XII")
+
+
+def fingertip_name(primitive: int) -> str:
+    """The paper's fingertip names: I, II, III, ... by primitive (then F13, F14, ...)."""
+    return ROMAN[primitive] if primitive < len(ROMAN) else f"F{primitive + 1}"
+
+
+def design_fingertips(run_dir: Path, params: DesignParams) -> Path:
+    """One SQP design per primitive plus the flat baseline → ``fingertips.parquet``,
+    ``design_residuals.parquet`` and printable ``fingertips/<name>.stl`` / ``.3mf``."""
+    areas = store.areas_from_table(store.read_table(run_dir, "contact_areas"))
+    prim = store.read_table(run_dir, "primitives").column("primitive").to_pylist()
+    rows, residual_rows = [], []
+    base = flat(params.tip)
+    for c in sorted(set(prim)):
+        members = [a for a, p in zip(areas, prim, strict=True) if p == c]
+        name = fingertip_name(c)
+        d = design([a.area.points for a in members], params.tip)
+        rows.append(store.fingertip_row(name, c, d, len(members)))
+        flat_res = flat(params.tip, [a.area.points for a in members]).residuals
+        for a, g, gf in zip(members, d.residuals, flat_res, strict=True):
+            residual_rows.append({"area_id": a.area_id, "fingertip": name, "primitive": c,
+                                  "gamma": float(g), "rms_mm": float(np.sqrt(g) * 1e3)})
+            residual_rows.append({"area_id": a.area_id, "fingertip": "flat", "primitive": c,
+                                  "gamma": float(gf), "rms_mm": float(np.sqrt(gf) * 1e3)})
+        export_printables(run_dir, name, d)
+    rows.append(store.fingertip_row("flat", None, base, 0))
+    export_printables(run_dir, "flat", base)
+    store.write_table(run_dir, "design_residuals",
+                      store.rows_table("design_residuals", residual_rows))
+    return store.write_table(run_dir, "fingertips", store.rows_table("fingertips", rows))
+
+
+def export_printables(run_dir: Path, name: str, d: Design) -> None:
+    """``fingertips/<name>.stl`` and ``.3mf`` (millimetres) for the printer."""
+    mesh = solid(d)
+    export_stl(mesh, Path(run_dir) / "fingertips" / f"{name}.stl")
+    export_3mf(mesh, Path(run_dir) / "fingertips" / f"{name}.3mf", name=f"fingertip {name}")
 
 
 def manifest(catalogs: dict[str, Catalog], params: dict[str, Any], timings: dict[str, float],

@@ -79,6 +79,35 @@ SCHEMAS: dict[str, pa.Schema] = {
         doc="The chosen assignment of contact areas to contact primitives (classes numbered by "
             "first appearance).",
     ),
+    "fingertips": _schema(
+        ("fingertip", pa.string(), False),
+        ("primitive", pa.int32(), True),
+        ("degree_u", pa.int8(), False),
+        ("degree_v", pa.int8(), False),
+        ("control", pa.list_(pa.float64()), False),
+        ("tip_width", pa.float64(), False),
+        ("tip_length", pa.float64(), False),
+        ("tip_depth", pa.float64(), False),
+        ("n_areas", pa.int32(), False),
+        ("objective", pa.float64(), False),
+        ("initial_objective", pa.float64(), True),
+        ("converged", pa.bool_(), False),
+        ("status", pa.string(), False),
+        ("iterations", pa.int32(), False),
+        ("seconds", pa.float64(), False),
+        doc="Fingertip designs: 'I', 'II', ... by primitive, and the 'flat' baseline (primitive "
+            "null). control is the row-major (m+1, n+1, 3) control grid in the contact frame, "
+            "metres; objective is eq. 10 over the member areas, m².",
+    ),
+    "design_residuals": _schema(
+        ("area_id", pa.int32(), False),
+        ("fingertip", pa.string(), False),
+        ("primitive", pa.int32(), False),
+        ("gamma", pa.float64(), False),
+        ("rms_mm", pa.float64(), False),
+        doc="γ of every training area against its primitive's fingertip and against the flat "
+            "fingertip (Fig 7), m², and the RMS height error √γ in millimetres.",
+    ),
 }
 
 
@@ -318,3 +347,36 @@ def primitives_table(area_ids: Sequence[int], labels: np.ndarray, k: int) -> pa.
         "primitive": pa.array(np.asarray(labels), pa.int32()),
         "k": pa.array([k] * len(area_ids), pa.int32()),
     })
+
+
+def design_from_row(row: Mapping[str, Any]) -> Any:
+    """A ``fingertips`` table row back as a :class:`tipforge.fingertip.Design`."""
+    from tipforge.contact import TipShape
+    from tipforge.fingertip import Design
+
+    shape = (int(row["degree_u"]) + 1, int(row["degree_v"]) + 1, 3)
+    return Design(control=np.asarray(row["control"], dtype=np.float64).reshape(shape),
+                  tip=TipShape(row["tip_width"], row["tip_length"], row["tip_depth"]),
+                  residuals=np.zeros(0), objective=float(row["objective"]),
+                  converged=bool(row["converged"]), status=str(row["status"]),
+                  iterations=int(row["iterations"]), seconds=float(row["seconds"]))
+
+
+def fingertip_row(name: str, primitive: int | None, design: Any, n_areas: int) -> dict[str, Any]:
+    """One ``fingertips`` row from a design."""
+    c = np.asarray(design.control)
+    init = design.initial_objective
+    return {"fingertip": name, "primitive": primitive, "degree_u": c.shape[0] - 1,
+            "degree_v": c.shape[1] - 1, "control": c.reshape(-1).tolist(),
+            "tip_width": design.tip.width, "tip_length": design.tip.length,
+            "tip_depth": design.tip.depth, "n_areas": n_areas,
+            "objective": float(design.objective),
+            "initial_objective": None if not np.isfinite(init) else float(init),
+            "converged": bool(design.converged), "status": design.status,
+            "iterations": int(design.iterations), "seconds": float(design.seconds)}
+
+
+def rows_table(name: str, rows: Sequence[Mapping[str, Any]]) -> pa.Table:
+    """Rows (dicts) as a table of the named schema."""
+    schema = SCHEMAS[name]
+    return pa.Table.from_pylist(list(rows), schema=schema)

@@ -1,0 +1,470 @@
+"""Fingertip design (eq. 9-10): one Bézier surface per contact primitive, optimised by SQP.
+
+The fingertip surface ``τ(ρ)`` is a degree (3, 3) Bézier surface over the pad's footprint
+``w × l`` in the contact frame. Its control points keep the regular x-y grid of
+:func:`tipforge.bezier.regular_control` and only their heights z are optimised:
+
+- eq. 8 fixes the corners' x and y; those coordinates are removed from the variables (the
+  equivalent of the paper's equality constraints), and so are the other control points' x and y:
+  the surface stays a height field over the footprint, which a printer can build and which never
+  folds. With the correspondence of eq. 3 held fixed the objective does not depend on x and y at
+  all, so an SQP step would never move them anyway.
+
+γ against a surface is eq. 3 with the fingertip's discretisation as the other set: the surface
+is evaluated on a regular (u, v) grid of ``resolution`` points (default 64 × 64 = 4096 points,
+ten times a default contact area's ~400, spaced 0.32 mm against the areas' ~1 mm), so the
+contact area is always the smaller set, the source, and the measure does not flip with
+resolution. Each area point is paired with its nearest grid point in 3-D. Like eq. 3 between two
+sampled areas, the value carries the sampling of both sets: a surface through an area's points
+still has γ ≈ (slope × spacing)² / 12 where the grid points miss them (about (0.1 mm)² at slope
+1); the planner uses the same measure, so design and planning residuals (Fig 7, Fig 11) compare.
+
+The objective (eq. 10) is ``Σ_i γ(τ(ρ), C_i)``. With the nearest-neighbour assignment held
+fixed each residual is linear in the control heights, so the gradient is exact wherever the
+assignment does not change (almost everywhere). ``scipy.optimize.minimize(method="SLSQP")``
+minimises it from the least-squares fit of z at the areas' (x, y) (a linear problem), in
+millimetres so that SLSQP's tolerances apply to a well-scaled objective.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import minimize
+from scipy.spatial import cKDTree
+
+from tipforge import bezier
+from tipforge.checks import FloatArray, check_points
+from tipforge.contact import ContactArea, TipShape
+from tipforge.defaults import MIN_AREA_POINTS
+from tipforge.errors import TipforgeError
+
+#: Discretisation of the fingertip surface (points per side): 64² = 4096 points, ten times a
+#: default contact area, spaced 0.32 mm on a 20 mm pad (the areas are sampled ~1 mm apart).
+DEFAULT_RESOLUTION = (64, 64)
+#: SLSQP budget and tolerance. ``ftol`` is SLSQP's absolute goal on the objective, here in mm²:
+#: 1e-10 mm² is an RMS height change of 10 nm, far below printing tolerance (~0.1 mm).
+DEFAULT_MAX_ITER = 200
+DEFAULT_FTOL = 1e-10
+#: Contact-area points may lie at most this fraction of the box's size outside it (rounding of
+#: frame transforms); farther out, the points are not in a contact frame.
+BOX_SLACK = 1e-6
+#: Rounds of assign-and-solve: fix the nearest-neighbour assignment, solve the then quadratic
+#: eq. 10 by SLSQP, reassign. Each round must lower eq. 10 by this fraction or the search stops
+#: at the fixed point (measured: the training primitives settle in 3-12 rounds).
+MAX_ROUNDS = 50
+FIXED_POINT_RTOL = 1e-9
+#: Internal length unit of the optimisation: millimetres.
+MM = 1e3
+
+
+class FingertipError(TipforgeError):
+    """Bad input to fingertip design, or a design that did not converge."""
+
+
+@dataclass(frozen=True)
+class Design:
+    """A fingertip design: a Bézier surface over the pad's footprint.
+
+    Attributes
+    ----------
+    control : (m+1, n+1, 3) float
+        Control points in the contact frame, metres.
+    tip : TipShape
+    residuals : (k,) float
+        γ of the surface against each input area, in input order (m²).
+    objective : float
+        Their sum (eq. 10), m².
+    converged : bool
+    status : str
+        The optimiser's message.
+    iterations : int
+    evaluations : int
+        Objective evaluations (each one nearest-neighbour pass over every area point).
+    seconds : float
+    initial_objective : float
+        Eq. 10 at the least-squares start.
+    """
+
+    control: FloatArray
+    tip: TipShape
+    residuals: FloatArray
+    objective: float
+    converged: bool = True
+    status: str = ""
+    iterations: int = 0
+    evaluations: int = 0
+    seconds: float = 0.0
+    initial_objective: float = float("nan")
+    gradient: str = "analytic"
+    extra: dict[str, float] = field(default_factory=dict, compare=False)
+
+    @property
+    def rms_mm(self) -> FloatArray:
+        """RMS height error √γ per area, millimetres (what a person reads)."""
+        return np.sqrt(self.residuals) * MM
+
+
+def _area_points(area: ContactArea | ArrayLike, k: int, tip: TipShape) -> FloatArray:
+    pts = area.points if isinstance(area, ContactArea) else area
+    p = check_points(pts, f"contact area {k}")
+    if len(p) < MIN_AREA_POINTS:
+        raise FingertipError(f"contact area {k} holds {len(p)} points, fewer than the minimum "
+                             f"{MIN_AREA_POINTS} (twice the control points of the surface)")
+    limit = tip.half_extents * (1.0 + BOX_SLACK)
+    outside = np.any(np.abs(p) > limit, axis=1)
+    if np.any(outside):
+        q = p[int(np.flatnonzero(outside)[0])]
+        raise FingertipError(
+            f"contact area {k} is not in a contact frame of the {tip.width * MM:g} × "
+            f"{tip.length * MM:g} × {tip.depth * MM:g} mm box: {int(outside.sum())} points "
+            f"outside it, e.g. {np.round(q * MM, 3).tolist()} mm")
+    return p
+
+
+class _Surface:
+    """A height-field Bézier surface over the footprint, in millimetres, discretised."""
+
+    def __init__(self, tip: TipShape, degree: tuple[int, int],
+                 resolution: tuple[int, int]) -> None:
+        self.degree = degree
+        self.w, self.l = tip.width * MM, tip.length * MM
+        u, v = bezier.grid_parameters(resolution)
+        self.grid_basis = bezier.basis(degree, u, v)
+        self.grid_xy = np.column_stack([-self.w / 2 + self.w * v, -self.l / 2 + self.l * u])
+
+    def points(self, z: FloatArray) -> FloatArray:
+        """The discretised surface τ(ρ): (R·R, 3) points, mm."""
+        return np.column_stack([self.grid_xy, self.grid_basis @ z])
+
+    def residuals(self, z: FloatArray, areas: Sequence[FloatArray], want_grad: bool
+                  ) -> tuple[FloatArray, FloatArray | None]:
+        """γ per area (mm², eq. 3 with the area as source) and, if asked, the gradient of their
+        sum with respect to z: with the nearest-neighbour assignment fixed, each residual is
+        linear in z, so the gradient is exact wherever the assignment does not change."""
+        p = np.concatenate(areas)
+        sizes = np.array([len(a) for a in areas])
+        owner = np.repeat(np.arange(len(areas)), sizes)
+        _, idx = cKDTree(self.points(z)).query(p)
+        b = self.grid_basis[idx]
+        r = p[:, 2] - b @ z
+        gam = np.bincount(owner, weights=r * r, minlength=len(areas)) / sizes
+        if not want_grad:
+            return gam, None
+        return gam, -2.0 * ((r / sizes[owner]) @ b)
+
+
+def _least_squares_start(surface: _Surface, areas: Sequence[FloatArray], n_ctrl: int
+                         ) -> FloatArray:
+    """Heights z minimising Σ_i mean (p_z - z(p_x, p_y))²: each area weighted by 1/|C_i| as in
+    eq. 10, the surface point straight above each area point (a linear problem)."""
+    rows, rhs = [], []
+    for a in areas:
+        u = np.clip((a[:, 1] + surface.l / 2) / surface.l, 0, 1)
+        v = np.clip((a[:, 0] + surface.w / 2) / surface.w, 0, 1)
+        scale = 1.0 / np.sqrt(len(a))
+        rows.append(bezier.basis(surface.degree, u, v) * scale)
+        rhs.append(a[:, 2] * scale)
+    sol, *_ = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)
+    return np.asarray(sol).reshape(n_ctrl)
+
+
+def _control_from_z(tip: TipShape, degree: tuple[int, int], z_mm: FloatArray) -> FloatArray:
+    c = bezier.regular_control(tip, degree)
+    c[:, :, 2] = z_mm.reshape(degree[0] + 1, degree[1] + 1) / MM
+    return c
+
+
+def residuals(control: ArrayLike, areas: Sequence[ContactArea | ArrayLike], tip: TipShape,
+              resolution: tuple[int, int] = DEFAULT_RESOLUTION) -> FloatArray:
+    """γ (m²) of a height-field surface (regular x-y control grid) against each area."""
+    c = bezier.check_control(control)
+    reg = bezier.regular_control(tip, (c.shape[0] - 1, c.shape[1] - 1))
+    if not np.allclose(c[:, :, :2], reg[:, :, :2], rtol=0, atol=1e-12):
+        raise FingertipError("Expected control points on the regular x-y grid of the footprint")
+    degree = (c.shape[0] - 1, c.shape[1] - 1)
+    pts = [_area_points(a, k, tip) * MM for k, a in enumerate(areas)]
+    _check_resolution(pts, resolution)
+    surface = _Surface(tip, degree, resolution)
+    gam, _ = surface.residuals(c[:, :, 2].reshape(-1) * MM, pts, want_grad=False)
+    return gam / (MM * MM)
+
+
+def _check_resolution(pts: Sequence[FloatArray], resolution: tuple[int, int]) -> None:
+    n_surface = int(resolution[0]) * int(resolution[1])
+    biggest = max(len(p) for p in pts)
+    if biggest >= n_surface:
+        raise FingertipError(
+            f"the surface discretisation ({resolution[0]} × {resolution[1]} = {n_surface} "
+            f"points) must be denser than every contact area (largest: {biggest} points) so "
+            f"that the area is γ's source set; raise the resolution")
+
+
+def design(
+    areas: Sequence[ContactArea | ArrayLike],
+    tip: TipShape,
+    degree: tuple[int, int] = bezier.DEFAULT_DEGREE,
+    resolution: tuple[int, int] = DEFAULT_RESOLUTION,
+    gradient: str = "analytic",
+    max_iter: int = DEFAULT_MAX_ITER,
+    ftol: float = DEFAULT_FTOL,
+    strict: bool = True,
+) -> Design:
+    """Optimise one fingertip surface for a contact primitive (eq. 10) by SLSQP.
+
+    Parameters
+    ----------
+    areas : the primitive's member contact areas, (n_i, 3) float each, in contact frames.
+    tip : the pad's box (its footprint bounds the surface, eq. 8).
+    degree : Bézier degree, default (3, 3) (16 control points, Section IV-B).
+    resolution : surface discretisation seeding the closest-point search (module doc).
+    gradient : ``"analytic"`` (exact, default) or ``"finite-difference"`` (SLSQP's own).
+    max_iter, ftol : SLSQP budget and tolerance (objective in mm²).
+    strict : raise ``FingertipError`` when SLSQP did not converge (default). With
+        ``strict=False`` the unconverged design is returned with ``converged=False``.
+
+    Returns
+    -------
+    Design
+    """
+    t0 = time.perf_counter()
+    if not isinstance(tip, TipShape):
+        raise FingertipError(f"Expected tip to be a TipShape, got {type(tip).__name__}")
+    if len(areas) == 0:
+        raise FingertipError("Expected at least one contact area in the primitive, got none")
+    if gradient not in ("analytic", "finite-difference"):
+        raise FingertipError(f"Expected gradient 'analytic' or 'finite-difference', got "
+                             f"{gradient!r}")
+    degree = (int(degree[0]), int(degree[1]))
+    given = [_area_points(a, k, tip) * MM for k, a in enumerate(areas)]
+    _check_resolution(given, resolution)
+    # A canonical order (by content) makes the design independent of the order of the areas
+    # exactly, not only up to the optimiser's rounding.
+    order = sorted(range(len(given)), key=lambda k: (len(given[k]),
+                                                      tuple(given[k].sum(axis=0).round(9)),
+                                                      given[k].tobytes()))
+    pts = [given[k] for k in order]
+    surface = _Surface(tip, degree, resolution)
+    n_ctrl = (degree[0] + 1) * (degree[1] + 1)
+    # Heights stay within the pad's box, |z| ≤ h/2: by the convex-hull property the whole
+    # surface then lies inside the box the contact areas were extracted from, and parts of the
+    # footprint that no area covers cannot run off into spikes.
+    bounds = [(-tip.depth * MM / 2, tip.depth * MM / 2)] * n_ctrl
+    z0 = np.clip(_least_squares_start(surface, pts, n_ctrl), bounds[0][0], bounds[0][1])
+    evaluations = [0]
+    p_all = np.concatenate(pts)
+    sizes = np.array([len(a) for a in pts])
+    weight = 1.0 / np.repeat(sizes, sizes)
+
+    def total(z: FloatArray) -> float:
+        evaluations[0] += 1
+        return float(surface.residuals(z, pts, want_grad=False)[0].sum())
+
+    def total_and_grad(z: FloatArray) -> tuple[float, FloatArray]:
+        evaluations[0] += 1
+        gam, grad = surface.residuals(z, pts, want_grad=True)
+        assert grad is not None
+        return float(gam.sum()), grad
+
+    initial = total(z0)
+    # Stage 1: SLSQP on eq. 10 itself; the nearest neighbours are recomputed at every
+    # evaluation, so the objective is piecewise smooth and SLSQP may stop on its iteration limit
+    # (expected; stage 2 certifies the result).
+    if gradient == "analytic":
+        res = minimize(total_and_grad, z0, jac=True, method="SLSQP", bounds=bounds,
+                       options={"maxiter": int(max_iter), "ftol": float(ftol)})
+    else:
+        res = minimize(total, z0, jac=None, method="SLSQP", bounds=bounds,
+                       options={"maxiter": int(max_iter), "ftol": float(ftol)})
+    iterations = int(res.nit)
+    z, current = z0, initial
+    direct = total(np.asarray(res.x, dtype=np.float64))
+    if direct < current:
+        z, current = np.asarray(res.x, dtype=np.float64), direct
+    # Stage 2: assign-and-solve rounds to a fixed point, the convergence certificate.
+    rounds, converged, status = 0, False, ""
+    for rounds in range(1, MAX_ROUNDS + 1):
+        # Fix the nearest-neighbour assignment at z: eq. 10 becomes a quadratic in z.
+        _, idx = cKDTree(surface.points(z)).query(p_all)
+        b = surface.grid_basis[idx]
+
+        def fixed(zz: FloatArray, b: FloatArray = b) -> float:
+            evaluations[0] += 1
+            r = p_all[:, 2] - b @ zz
+            return float(np.sum(weight * r * r))
+
+        def fixed_grad(zz: FloatArray, b: FloatArray = b) -> FloatArray:
+            r = p_all[:, 2] - b @ zz
+            return np.asarray(-2.0 * ((weight * r) @ b))
+
+        res = minimize(fixed, z, jac=fixed_grad if gradient == "analytic" else None,
+                       method="SLSQP", bounds=bounds,
+                       options={"maxiter": int(max_iter), "ftol": float(ftol)})
+        iterations += int(res.nit)
+        if not res.success:
+            status = f"SLSQP failed in round {rounds}: {res.message}"
+            break
+        candidate = np.asarray(res.x, dtype=np.float64)
+        value = total(candidate)
+        if value >= current * (1.0 - FIXED_POINT_RTOL):
+            # The new assignment no longer lowers eq. 10: a fixed point of assign-and-solve.
+            converged = True
+            status = (f"converged: nearest-neighbour assignment settled after {rounds} "
+                      f"round{'s' if rounds > 1 else ''} of SLSQP")
+            break
+        z, current = candidate, value
+    else:
+        status = f"no fixed point within {MAX_ROUNDS} rounds"
+    gam = np.empty(len(pts))
+    gam[order] = surface.residuals(z, pts, want_grad=False)[0]
+    if strict and not converged:
+        raise FingertipError(f"fingertip design did not converge: {status}")
+    return Design(
+        control=_control_from_z(tip, degree, z), tip=tip, residuals=gam / (MM * MM),
+        objective=float(gam.sum()) / (MM * MM), converged=converged, status=status,
+        iterations=iterations, evaluations=evaluations[0],
+        seconds=time.perf_counter() - t0, initial_objective=initial / (MM * MM),
+        gradient=gradient)
+
+
+def flat(tip: TipShape, areas: Sequence[ContactArea | ArrayLike] = (),
+         degree: tuple[int, int] = bezier.DEFAULT_DEGREE,
+         resolution: tuple[int, int] = DEFAULT_RESOLUTION) -> Design:
+    """The paper's baseline: a flat fingertip (uniform control grid, every z = 0), with its
+    residuals against ``areas`` if given."""
+    control = bezier.regular_control(tip, degree)
+    res = (residuals(control, areas, tip, resolution) if len(areas) else np.zeros(0))
+    return Design(control=control, tip=tip, residuals=res, objective=float(res.sum()),
+                  status="flat baseline", gradient="none")
+
+
+# --- printable solids -----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class BaseSpec:
+    """The printed fingertip below its contact surface (metres; Fig 8 of the paper).
+
+    The solid is, from the top: the designed surface; the soft pad, at least ``pad_thickness``
+    thick under the surface's deepest point; a base block ``base_thickness`` thick; and a
+    mounting slot cut across the base's underside along X^F (``slot_width`` wide along Y^F,
+    ``slot_depth`` deep) that slides onto the gripper's finger. The defaults suit a finger
+    blade about 8 mm wide; a user changes them for their gripper.
+    """
+
+    pad_thickness: float = 0.003
+    base_thickness: float = 0.006
+    slot_width: float = 0.008
+    slot_depth: float = 0.003
+    #: Surface triangulation (points per side): 48 gives 0.43 mm facets on a 20 mm pad, a
+    #: chord error below 10 µm on the training designs, under a printer's 0.1 mm resolution.
+    resolution: int = 48
+
+    def __post_init__(self) -> None:
+        for name in ("pad_thickness", "base_thickness", "slot_width", "slot_depth"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+                raise FingertipError(f"Expected base {name} > 0 metres, got {v!r}")
+        if self.slot_depth >= self.base_thickness:
+            raise FingertipError(f"Expected the slot ({self.slot_depth * MM:g} mm deep) to be "
+                                 f"shallower than the base ({self.base_thickness * MM:g} mm)")
+        if int(self.resolution) < 4:
+            raise FingertipError(f"Expected a surface resolution ≥ 4, got {self.resolution!r}")
+
+
+def _grid_faces(rows: int, cols: int, offset: int, flip: bool) -> np.ndarray:
+    i, j = np.meshgrid(np.arange(rows - 1), np.arange(cols - 1), indexing="ij")
+    a = (i * cols + j).reshape(-1) + offset
+    b, c, d = a + 1, a + cols, a + cols + 1
+    tri = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
+    return tri[:, ::-1] if flip else tri
+
+
+def solid(design: Design, tip: TipShape | None = None, base: BaseSpec | None = None) -> Any:
+    """The design as a printable solid (``trimesh.Trimesh``, metres, contact frame).
+
+    The contact surface is the top (its outward normals along +Z^F, towards the object); the
+    mesh is watertight, consistently wound, of positive volume, and its top vertices lie on the
+    Bézier surface. The mounting slot is cut by manifold3d.
+    """
+    import trimesh
+
+    tip = tip or design.tip
+    base = base or BaseSpec()
+    r = int(base.resolution)
+    u, v = bezier.grid_parameters((r, r))
+    top = bezier.evaluate(design.control, u, v)            # (r*r, 3), index (i along u=y, j=x)
+    z_bottom = float(top[:, 2].min()) - base.pad_thickness - base.base_thickness
+    bottom = top.copy()
+    bottom[:, 2] = z_bottom
+    n = r * r
+    # boundary loop of the grid, counter-clockwise seen from +z: indices i (y) and j (x)
+    ring = ([(0, j) for j in range(r)] + [(i, r - 1) for i in range(1, r)]
+            + [(r - 1, j) for j in range(r - 2, -1, -1)] + [(i, 0) for i in range(r - 2, 0, -1)])
+    loop = np.array([i * r + j for i, j in ring])
+    nxt = np.roll(loop, -1)
+    sides = np.concatenate([np.stack([loop, nxt, nxt + n], 1), np.stack([loop, nxt + n, loop + n],
+                                                                          1)])
+    faces = np.concatenate([_grid_faces(r, r, 0, flip=False), _grid_faces(r, r, n, flip=True),
+                            sides])
+    body = trimesh.Trimesh(np.concatenate([top, bottom]), faces, process=True)
+    if body.volume < 0:
+        body.invert()
+    slot = trimesh.creation.box(extents=[tip.width * 1.5, base.slot_width, 2 * base.slot_depth])
+    slot.apply_translation([0.0, 0.0, z_bottom])
+    out = trimesh.boolean.difference([body, slot], engine="manifold")
+    if not (out.is_watertight and out.is_winding_consistent and out.volume > 0):
+        raise FingertipError("the fingertip solid is not a closed, consistently oriented body")
+    return out
+
+
+def export_stl(mesh: Any, path: str | Any) -> Any:
+    """Write a binary STL in millimetres (the unit slicers assume); returns the path."""
+    from pathlib import Path
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    scaled = mesh.copy()
+    scaled.apply_scale(MM)
+    tmp = p.with_name(f".{p.name}.tmp")
+    tmp.write_bytes(scaled.export(file_type="stl"))
+    tmp.replace(p)
+    return p
+
+
+def export_3mf(mesh: Any, path: str | Any, name: str = "fingertip") -> Any:
+    """Write a 3MF (3D Manufacturing Format core spec) in millimetres; returns the path."""
+    import zipfile
+    from pathlib import Path
+    from xml.sax.saxutils import escape
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    verts = np.asarray(mesh.vertices) * MM
+    vtext = "".join(f'<vertex x="{x:.6f}" y="{y:.6f}" z="{z:.6f}"/>' for x, y, z in verts)
+    ttext = "".join(f'<triangle v1="{a}" v2="{b}" v3="{c}"/>' for a, b, c in mesh.faces)
+    model = ('<?xml version="1.0" encoding="UTF-8"?>\n'
+             '<model unit="millimeter" xml:lang="en-US" '
+             'xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">'
+             f'<resources><object id="1" type="model" name="{escape(name)}"><mesh>'
+             f"<vertices>{vtext}</vertices><triangles>{ttext}</triangles></mesh></object>"
+             '</resources><build><item objectid="1"/></build></model>')
+    types = ('<?xml version="1.0" encoding="UTF-8"?>\n<Types xmlns="http://schemas.openxmlformats'
+             '.org/package/2006/content-types"><Default Extension="rels" ContentType="application/'
+             'vnd.openxmlformats-package.relationships+xml"/><Default Extension="model" '
+             'ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/></Types>')
+    rels = ('<?xml version="1.0" encoding="UTF-8"?>\n<Relationships xmlns="http://schemas.'
+            'openxmlformats.org/package/2006/relationships"><Relationship Target="/3D/3dmodel.'
+            'model" Id="rel0" Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/'
+            '3dmodel"/></Relationships>')
+    tmp = p.with_name(f".{p.name}.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("[Content_Types].xml", types)
+        z.writestr("_rels/.rels", rels)
+        z.writestr("3D/3dmodel.model", model)
+    tmp.replace(p)
+    return p
