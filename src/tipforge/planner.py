@@ -28,6 +28,7 @@ for all candidates of a level in one call; it returns the same best grasp and co
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -323,12 +324,22 @@ def _partial_sums(tip: _Tip, areas: list[FloatArray], stride: int) -> FloatArray
     return np.add.reduceat(sq, starts)
 
 
-def _gamma(tip: _Tip, area: FloatArray) -> float:
-    """γ(τ, C) exactly as :func:`difference` computes it, with the tip's prebuilt tree."""
-    if len(area) < len(tip.points):
-        _, nn = tip.tree.query(area)
-        return float(np.mean((area[:, 2] - tip.points[nn, 2]) ** 2))
-    return difference(tip.points, area)
+def _gamma_batch(tip: _Tip, areas: list[FloatArray]) -> FloatArray:
+    """γ(τ, C) for many areas against one tip, each exactly as :func:`difference` computes it
+    (the area is the source when it is the smaller set): one KD-tree query for all of them."""
+    out = np.empty(len(areas))
+    sizes = np.array([len(a) for a in areas])
+    small = np.flatnonzero(sizes < len(tip.points))
+    if len(small):
+        stacked = np.concatenate([areas[i] for i in small])
+        _, nn = tip.tree.query(stacked, workers=-1)
+        sq = (stacked[:, 2] - tip.points[nn, 2]) ** 2
+        bounds = np.concatenate([[0], np.cumsum(sizes[small])])
+        # np.mean per area, as difference() does (same summation, same rounding)
+        out[small] = [np.mean(sq[a:b]) for a, b in itertools.pairwise(bounds)]
+    for i in np.flatnonzero(sizes >= len(tip.points)):
+        out[i] = difference(tip.points, areas[i])
+    return out
 
 
 #: Every 8th point of each candidate area gives the lower bound that prunes candidates before
@@ -393,18 +404,25 @@ def _level_fast(obj: _Object, centre: FloatArray, lines: dict, ts: FloatArray,
     lower = np.minimum(la1 + lb2, la2 + lb1) * (1.0 - 1e-12)  # rounding slack
     best = float(bound)
     done: list[tuple[int, Grasp]] = []
-    for i in np.argsort(lower, kind="stable"):  # most promising first: the bound tightens fast
-        if lower[i] > best:
-            break
-        ga1 = _gamma(obj.tips[0], areas1[i])
-        ga2 = _gamma(obj.tips[0], areas2[i])
-        gb1 = ga1 if same else _gamma(obj.tips[1], areas1[i])
-        gb2 = ga2 if same else _gamma(obj.tips[1], areas2[i])
-        k, q, pointing = cand[i]
-        g = _grasp(obj, lines, k, float(ts[q]), pointing, ga1 + gb2, ga2 + gb1,
-                   (ga1, gb2, ga2, gb1), centre)
-        done.append((int(i), g))
-        best = min(best, g.cost)
+    order = np.argsort(lower, kind="stable")  # most promising first: the bound tightens fast
+    start, batch = 0, 32
+    while start < len(order) and lower[order[start]] <= best:
+        # the next candidates whose bound does not exclude them, evaluated in one batched query
+        chunk = order[start:start + batch]
+        chunk = chunk[lower[chunk] <= best]
+        start += batch
+        batch *= 2
+        a1 = [areas1[i] for i in chunk]
+        a2 = [areas2[i] for i in chunk]
+        ga1, ga2 = _gamma_batch(obj.tips[0], a1), _gamma_batch(obj.tips[0], a2)
+        gb1 = ga1 if same else _gamma_batch(obj.tips[1], a1)
+        gb2 = ga2 if same else _gamma_batch(obj.tips[1], a2)
+        for j, i in enumerate(chunk):
+            k, q, pointing = cand[i]
+            g = _grasp(obj, lines, k, float(ts[q]), pointing, ga1[j] + gb2[j], ga2[j] + gb1[j],
+                       (ga1[j], gb2[j], ga2[j], gb1[j]), centre)
+            done.append((int(i), g))
+            best = min(best, g.cost)
     counts["pruned"] = counts.get("pruned", 0) + len(cand) - len(done)
     return [g for _, g in sorted(done, key=lambda x: x[0])]
 
