@@ -8,10 +8,28 @@ from tipforge.cli import app
 runner = CliRunner()
 
 
+SMALL_BENCHMARK = """
+catalog: small
+objects:
+  - name: hexagon
+    shape: {type: prism, radius: 0.025, height: 0.06, sides: 6}
+  - name: pill
+    shape: {type: capsule, radius: 0.018, height: 0.04}
+  - name: broken
+    mesh: {path: broken.stl}
+"""
+
+
 def test_run_writes_areas_and_differences(tmp_path):
-    result = runner.invoke(app, ["run", "--runs-root", str(tmp_path)])
+    cat = tmp_path / "cat"
+    cat.mkdir()
+    (cat / "small.yaml").write_text(SMALL_BENCHMARK)
+    (cat / "broken.stl").write_text("not a mesh at all")
+    runs = tmp_path / "runs"
+    result = runner.invoke(app, ["run", "--runs-root", str(runs), "--benchmark",
+                                 str(cat / "small.yaml")])
     assert result.exit_code == 0, result.output
-    (run_dir,) = list(tmp_path.iterdir())
+    (run_dir,) = list(runs.iterdir())
     assert f"output: {run_dir}" in result.output
     areas = store.read_table(run_dir, "contact_areas")
     diffs = store.read_table(run_dir, "differences")
@@ -28,6 +46,13 @@ def test_run_writes_areas_and_differences(tmp_path):
     for name in ("I", "II", "III", "flat"):
         assert (run_dir / "fingertips" / f"{name}.stl").stat().st_size > 1000
         assert (run_dir / "fingertips" / f"{name}.3mf").is_file()
+    plans = store.read_table(run_dir, "plans").to_pandas()
+    assert len(plans) == 3 * 7  # every object × (6 designed pairs + flat)
+    assert set(plans[plans.object == "broken"].status) == {"failed"}
+    assert "object 'broken'" in plans[plans.object == "broken"].message.iloc[0]
+    good = plans[plans.object != "broken"]
+    assert (good.status == "ok").all()
+    assert store.read_table(run_dir, "plan_points").num_rows > 0
     manifest = store.read_manifest(run_dir)
     assert manifest["parameters"]["design"]["seed"] == manifest["seed"]
     assert len(manifest["catalogs"]["training"]["sha256"]) == 64

@@ -29,6 +29,8 @@ def _fail(exc: BaseException) -> None:
 def run(
     training: Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
     = None,
+    benchmark: Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
+    = None,
     runs_root: Annotated[Path, typer.Option(help="Where run directories are created")]
     = Path("runs"),
     seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
@@ -63,9 +65,18 @@ def run(
                                  lambda: stages.cluster_primitives(run_dir, params))
         tips_path = stages.timed(timings, "fingertips",
                                  lambda: stages.design_fingertips(run_dir, params))
-        missing = ["grasp planning", "stability", "report"]
+        bench = load_catalog(benchmark or shipped_catalog("benchmark"))
+        eval_params = stages.EvaluateParams(seed=seed)
+
+        def plan_progress(msg: str) -> None:
+            typer.echo(f"  plan: {msg}")
+
+        plans_path = stages.timed(timings, "evaluate", lambda: stages.evaluate(
+            run_dir, bench, eval_params, plan_progress))
+        missing = ["stability", "report"]
         store.write_manifest(run_dir, stages.manifest(
-            {"training": cat}, {"design": params.as_dict()}, timings, missing))
+            {"training": cat, "benchmark": bench},
+            {"design": params.as_dict(), "evaluate": eval_params.as_dict()}, timings, missing))
         n = store.read_table(run_dir, "contact_areas").num_rows
         typer.echo(f"  {n} contact areas: {areas_path}")
         typer.echo(f"  difference matrix ({n} × {n}): {diff_path}")
@@ -80,6 +91,14 @@ def run(
                            f"objective {r['objective']:.3g} m², {r['status']}")
         typer.echo(f"  fingertip designs: {tips_path}; printable STL/3MF in "
                    f"{run_dir / 'fingertips'}")
+        plans = store.read_table(run_dir, "plans").to_pandas()
+        ok = plans[plans.status == "ok"]
+        typer.echo(f"  {len(plans)} plans ({len(ok)} feasible, "
+                   f"{int((plans.status == 'failed').sum())} failed): {plans_path}")
+        if len(ok):
+            by_pair = ok.groupby("pair").rms_mm.mean().sort_values()
+            typer.echo("  mean planner residual (RMS per finger, mm): " + ", ".join(
+                f"{p} {v:.3f}" for p, v in by_pair.items()))
         typer.echo(f"  not implemented yet: {', '.join(missing)}")
         typer.echo(f"output: {run_dir}")
     except TipforgeError as exc:

@@ -15,14 +15,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from tipforge import store
-from tipforge.catalog import Catalog
+from tipforge.catalog import Catalog, CatalogObject
 from tipforge.clustering import ClusteringError, elbow
 from tipforge.contact import TipShape, difference_matrix
 from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
+from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, export_3mf, export_stl, flat, solid
-from tipforge.training import catalog_areas
+from tipforge.planner import PlannerParams, plan
+from tipforge.shapes import build_mesh
+from tipforge.training import catalog_areas, object_seed
 
 
 @dataclass(frozen=True)
@@ -128,6 +132,98 @@ def export_printables(run_dir: Path, name: str, d: Design) -> None:
     mesh = solid(d)
     export_stl(mesh, Path(run_dir) / "fingertips" / f"{name}.stl")
     export_3mf(mesh, Path(run_dir) / "fingertips" / f"{name}.3mf", name=f"fingertip {name}")
+
+
+@dataclass(frozen=True)
+class EvaluateParams:
+    """Parameters of the evaluate stage (recorded in the manifest).
+
+    ``planner`` defaults to :class:`PlannerParams` with ``iterations=9``: the pipeline plans
+    every (object, pair) of the benchmark (70 plans for K = 3), and 9 samples per range keep
+    the default run within minutes on a laptop; an odd count puts α = β = 0 (the search
+    frame's axes) on the first level's grid, where axis-aligned objects have their antipodal
+    lines. Pass ``iterations=17`` for the finer grid.
+    """
+
+    planner: PlannerParams = field(default_factory=lambda: PlannerParams(iterations=9))
+    seed: int = DEFAULT_SEED
+    pairs: tuple[tuple[str, str], ...] | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def default_pairs(fingertips: list[str]) -> list[tuple[str, str]]:
+    """Every unordered pair of the designed fingertips (I-I, I-II, ...), then the flat pair."""
+    designed = [f for f in fingertips if f != "flat"]
+    pairs = [(a, b) for i, a in enumerate(designed) for b in designed[i:]]
+    return [*pairs, ("flat", "flat")]
+
+
+def pair_name(a: str, b: str) -> str:
+    return f"{a}-{b}"
+
+
+def load_designs(run_dir: Path) -> dict[str, Design]:
+    """The run's fingertip designs by name."""
+    return {r["fingertip"]: store.design_from_row(r)
+            for r in store.read_table(run_dir, "fingertips").to_pylist()}
+
+
+def plan_object(run_dir: Path, obj: CatalogObject, pair: tuple[str, str],
+                params: EvaluateParams) -> dict[str, Any]:
+    """Plan one (object, fingertip pair) and persist it as its own part file, so finished work
+    is never lost; a bad object fails its own plan with the reason in the row."""
+    designs = load_designs(run_dir)
+    name = pair_name(*pair)
+    seed_gen = object_seed(params.seed, obj.name)  # same samples for every pair: paired tests
+    seed = int(seed_gen.integers(2**31))
+    points: list[dict[str, Any]] = []
+    try:
+        for tip in pair:
+            if tip not in designs:
+                raise TipforgeError(f"fingertip {tip!r} is not in the run's designs "
+                                    f"({', '.join(designs)})")
+        mesh = build_mesh(obj)
+        result = plan(mesh, designs[pair[0]], designs[pair[1]], params.planner, rng=seed)
+        row = store.plan_row(obj.name, name, pair[0], pair[1], result, seed)
+        points = store.plan_points_rows(obj.name, name, result)
+    except TipforgeError as exc:
+        row = store.plan_row(obj.name, name, pair[0], pair[1], None, seed, status="failed",
+                             message=str(exc))
+    parts = Path(run_dir) / "parts"
+    store.write_table(parts, f"plans__{obj.name}__{name}", store.rows_table("plans", [row]),
+                      schema="plans")
+    store.write_table(parts, f"plan_points__{obj.name}__{name}",
+                      store.rows_table("plan_points", points), schema="plan_points")
+    return row
+
+
+def merge_plans(run_dir: Path) -> Path:
+    """Concatenate the per-(object, pair) part files into ``plans`` and ``plan_points``."""
+    parts = Path(run_dir) / "parts"
+    for table in ("plan_points", "plans"):
+        files = sorted(parts.glob(f"{table}__*.parquet"))
+        tables = [store.read_table(parts, f.stem, schema=table) for f in files]
+        merged = (pa.concat_tables(tables) if tables
+                  else store.rows_table(table, []))
+        path = store.write_table(run_dir, table, merged)
+    return path
+
+
+def evaluate(run_dir: Path, benchmark: Catalog, params: EvaluateParams,
+             progress: Callable[[str], None] | None = None) -> Path:
+    """Plan every (benchmark object, fingertip pair) → ``plans``, ``plan_points``."""
+    designs = load_designs(run_dir)
+    pairs = list(params.pairs) if params.pairs else default_pairs(list(designs))
+    jobs = [(obj, pair) for obj in benchmark.objects for pair in pairs]
+    for k, (obj, pair) in enumerate(jobs):
+        row = plan_object(run_dir, obj, pair, params)
+        if progress is not None:
+            progress(f"{obj.name} × {pair_name(*pair)} ({k + 1}/{len(jobs)}): {row['status']}"
+                     + (f", {row['rms_mm']:.3f} mm RMS" if row["rms_mm"] is not None else "")
+                     + (f", {row['message']}" if row["message"] else ""))
+    return merge_plans(run_dir)
 
 
 def manifest(catalogs: dict[str, Catalog], params: dict[str, Any], timings: dict[str, float],

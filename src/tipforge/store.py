@@ -108,6 +108,46 @@ SCHEMAS: dict[str, pa.Schema] = {
         doc="γ of every training area against its primitive's fingertip and against the flat "
             "fingertip (Fig 7), m², and the RMS height error √γ in millimetres.",
     ),
+    "plans": _schema(
+        ("object", pa.string(), False),
+        ("pair", pa.string(), False),
+        ("tip_a", pa.string(), False),
+        ("tip_b", pa.string(), False),
+        ("status", pa.string(), False),
+        ("message", pa.string(), False),
+        ("feasible", pa.bool_(), False),
+        ("cost", pa.float64(), True),
+        ("gamma_a", pa.float64(), True),
+        ("gamma_b", pa.float64(), True),
+        ("rms_mm", pa.float64(), True),
+        ("alpha", pa.float64(), True),
+        ("beta", pa.float64(), True),
+        ("t", pa.float64(), True),
+        ("c1", VEC3, True),
+        ("c2", VEC3, True),
+        ("n1", VEC3, True),
+        ("n2", VEC3, True),
+        ("pointing", VEC3, True),
+        ("swapped", pa.bool_(), True),
+        ("centre", VEC3, True),
+        ("lines", pa.list_(pa.int64()), False),
+        ("feasible_lines", pa.list_(pa.int64()), False),
+        ("evaluated", pa.list_(pa.int64()), False),
+        ("scored", pa.list_(pa.int64()), False),
+        ("seconds", pa.float64(), False),
+        ("seed", pa.int64(), False),
+        doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
+            "(no candidate met eq. 11) or 'failed' (message says why); swapped means tip_a is "
+            "on c2; rms_mm is √(cost/2), the mean RMS height error per finger; per-level "
+            "counts of Algorithm 2 as lists.",
+    ),
+    "plan_points": _schema(
+        ("object", pa.string(), False),
+        ("pair", pa.string(), False),
+        ("level", pa.int8(), False),
+        ("point", VEC3, False),
+        doc="Contacts of the feasible lines searched per level (Fig 5).",
+    ),
 }
 
 
@@ -146,20 +186,23 @@ def _atomic_write_bytes(path: Path, write: Any) -> None:
         raise
 
 
-def write_table(run_dir: str | Path, name: str, table: pa.Table) -> Path:
-    """Validate ``table`` against its schema and write ``run_dir/name.parquet`` atomically."""
-    checked = check_table(name, table)
+def write_table(run_dir: str | Path, name: str, table: pa.Table,
+                schema: str | None = None) -> Path:
+    """Validate ``table`` against its schema and write ``run_dir/name.parquet`` atomically.
+
+    ``schema`` names the schema when the file name differs (per-task part files)."""
+    checked = check_table(schema or name, table)
     path = Path(run_dir) / f"{name}.parquet"
     _atomic_write_bytes(path, lambda tmp: pq.write_table(checked, tmp))
     return path
 
 
-def read_table(run_dir: str | Path, name: str) -> pa.Table:
-    """Read ``run_dir/name.parquet`` and check it against its schema."""
+def read_table(run_dir: str | Path, name: str, schema: str | None = None) -> pa.Table:
+    """Read ``run_dir/name.parquet`` and check it against its schema (``schema`` or ``name``)."""
     path = Path(run_dir) / f"{name}.parquet"
     if not path.is_file():
         raise StoreError(f"table {name!r} not found in run directory {str(run_dir)!r}")
-    return check_table(name, pq.read_table(path))
+    return check_table(schema or name, pq.read_table(path))
 
 
 def points_array(arrays: Sequence[np.ndarray]) -> pa.Array:
@@ -380,3 +423,39 @@ def rows_table(name: str, rows: Sequence[Mapping[str, Any]]) -> pa.Table:
     """Rows (dicts) as a table of the named schema."""
     schema = SCHEMAS[name]
     return pa.Table.from_pylist(list(rows), schema=schema)
+
+
+def plan_row(obj: str, pair: str, tip_a: str, tip_b: str, plan: Any, seed: int,
+             status: str | None = None, message: str = "") -> dict[str, Any]:
+    """One ``plans`` row from a :class:`tipforge.planner.GraspPlan` (or a failure: plan None)."""
+    def vec(x: Any) -> list[float] | None:
+        return None if x is None else [float(v) for v in x]
+
+    best = None if plan is None else plan.best
+    levels = [] if plan is None else list(plan.levels)
+    row: dict[str, Any] = {
+        "object": obj, "pair": pair, "tip_a": tip_a, "tip_b": tip_b,
+        "status": status or ("ok" if best is not None else "infeasible"), "message": message,
+        "feasible": best is not None,
+        "lines": [c["lines"] for c in levels], "feasible_lines": [c["feasible_lines"]
+                                                                for c in levels],
+        "evaluated": [c["evaluated"] for c in levels], "scored": [c["scored"] for c in levels],
+        "seconds": 0.0 if plan is None else float(plan.seconds), "seed": int(seed),
+    }
+    for k in ("cost", "gamma_a", "gamma_b", "alpha", "beta", "t"):
+        row[k] = None if best is None else float(getattr(best, k))
+    row["rms_mm"] = None if best is None else float(np.sqrt(best.cost / 2) * 1e3)
+    for k in ("c1", "c2", "n1", "n2", "pointing", "centre"):
+        row[k] = None if best is None else vec(getattr(best, k))
+    row["swapped"] = None if best is None else bool(best.swapped)
+    return row
+
+
+def plan_points_rows(obj: str, pair: str, plan: Any) -> list[dict[str, Any]]:
+    """``plan_points`` rows: the searched contacts of every level."""
+    rows = []
+    for level, pts in enumerate(plan.searched):
+        for p in np.asarray(pts):
+            rows.append({"object": obj, "pair": pair, "level": level + 1,
+                         "point": [float(v) for v in p]})
+    return rows
