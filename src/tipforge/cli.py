@@ -73,7 +73,7 @@ def run(
 
         plans_path = stages.timed(timings, "evaluate", lambda: stages.evaluate(
             run_dir, bench, eval_params, plan_progress))
-        missing = ["stability", "report"]
+        missing = ["stability"]
         store.write_manifest(run_dir, stages.manifest(
             {"training": cat, "benchmark": bench},
             {"design": params.as_dict(), "evaluate": eval_params.as_dict()}, timings, missing))
@@ -100,7 +100,31 @@ def run(
             typer.echo("  mean planner residual (RMS per finger, mm): " + ", ".join(
                 f"{p} {v:.3f}" for p, v in by_pair.items()))
         typer.echo(f"  not implemented yet: {', '.join(missing)}")
+        report = stages.timed(timings, "report", lambda: _build_report(run_dir))
+        store.write_manifest(run_dir, {**store.read_manifest(run_dir), "timings_s": timings})
         typer.echo(f"output: {run_dir}")
+        typer.echo(f"report: {report}")
+    except TipforgeError as exc:
+        _fail(exc)
+
+
+def _build_report(run_dir: Path) -> Path:
+    from reports import build_index, build_report
+
+    path = build_report(run_dir)
+    build_index(run_dir.parent)
+    return path
+
+
+@app.command()
+def report(
+    run_dir: Annotated[Path, typer.Argument(help="A finished run directory (runs/<run-id>)")],
+) -> None:
+    """Build RUN_DIR/report.html from the run's tables (and the runs index beside it)."""
+    try:
+        if not (run_dir / "manifest.json").is_file():
+            raise TipforgeError(f"{run_dir} is not a run directory (no manifest.json)")
+        typer.echo(f"report: {_build_report(run_dir)}")
     except TipforgeError as exc:
         _fail(exc)
 

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 import pyarrow as pa
@@ -192,10 +193,10 @@ def plan_object(run_dir: Path, obj: CatalogObject, pair: tuple[str, str],
         row = store.plan_row(obj.name, name, pair[0], pair[1], None, seed, status="failed",
                              message=str(exc))
     parts = Path(run_dir) / "parts"
-    store.write_table(parts, f"plans__{obj.name}__{name}", store.rows_table("plans", [row]),
-                      schema="plans")
-    store.write_table(parts, f"plan_points__{obj.name}__{name}",
-                      store.rows_table("plan_points", points), schema="plan_points")
+    key = f"{quote(obj.name, safe='')}__{quote(name, safe='')}"  # any object name is a file name
+    store.write_table(parts, f"plans__{key}", store.rows_table("plans", [row]), schema="plans")
+    store.write_table(parts, f"plan_points__{key}", store.rows_table("plan_points", points),
+                      schema="plan_points")
     return row
 
 

@@ -1,0 +1,488 @@
+"""Build a run's HTML report and the index over runs.
+
+``build_report(run_dir)`` reads the run's Parquet tables and manifest and writes
+``run_dir/report.html`` with the paper's figures for this run (Fig 4, 5, 6, 7, 10, 11; Fig 13
+once the stability stage exists), ``run_dir/report_data/*.csv`` (every chart's numbers) and
+``run_dir/figures/*.svg`` (the key charts, ready for a paper). It is a pure function of the run
+directory and the catalog files the manifest names: rebuilding gives the same HTML apart from the
+build-time line.
+
+Offline by construction: plotly's JavaScript is inlined once in the report's head (about 4.8 MB),
+so the file opens anywhere without a network and without its neighbours; a copy beside the
+report would save 4.8 MB per run but break a report mailed or moved alone. No fonts, images or
+scripts are fetched. Every string from a catalog, a mesh file or a table is escaped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from datetime import UTC, datetime
+from html import escape
+from pathlib import Path
+from typing import Any
+from urllib.parse import quote
+
+import numpy as np
+import pandas as pd
+import plotly.graph_objects as go
+from plotly.offline import get_plotlyjs
+
+from reports import svg
+from tipforge import bezier, store
+from tipforge.catalog import load_catalog
+from tipforge.clustering import adjusted_rand_index
+from tipforge.errors import TipforgeError
+from tipforge.shapes import build_mesh
+
+#: Display budgets: meshes decimated to at most this many triangles and contact areas to at
+#: most this many points each, so the default run's report stays a few MB and opens fast.
+MAX_DISPLAY_FACES = 2500
+MAX_AREA_POINTS = 400
+LEVEL_COLOURS = ("#f2c500", "#f28500", "#d62728")  # Fig 5: yellow, orange, red by level
+BUILD_MARK = "<!-- build-time -->"
+
+
+def _table_or_none(run_dir: Path, name: str) -> pd.DataFrame | None:
+    try:
+        return store.read_table(run_dir, name).to_pandas()
+    except TipforgeError:
+        return None
+
+
+def _json_for_script(obj: Any) -> str:
+    text = json.dumps(obj, allow_nan=False, default=_jsonable)
+    # inside <script> nothing may close the element or open a comment
+    return text.replace("&", "\\u0026").replace("<", "\\u003c").replace(">", "\\u003e")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(type(x).__name__)
+
+
+class _Page:
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = run_dir
+        self.parts: list[str] = []
+        self.figures = 0
+        self.csv_dir = run_dir / "report_data"
+        self.svg_dir = run_dir / "figures"
+
+    def h2(self, text: str, anchor: str) -> None:
+        self.parts.append(f'<h2 id="{escape(anchor)}">{escape(text)}</h2>')
+
+    def p(self, text: str, cls: str = "") -> None:
+        c = f' class="{cls}"' if cls else ""
+        self.parts.append(f"<p{c}>{escape(text)}</p>")
+
+    def missing(self, text: str) -> None:
+        self.parts.append(f'<p class="missing">{escape(text)}</p>')
+
+    def table(self, df: pd.DataFrame, caption: str = "") -> None:
+        self.parts.append(_html_table(df, caption))
+
+    def figure(self, fig: go.Figure, name: str, data: pd.DataFrame | None = None,
+               caption: str = "") -> None:
+        self.figures += 1
+        fid = f"fig-{self.figures}"
+        spec = json.loads(fig.to_json())
+        self.parts.append(f'<figure><div class="plot" id="{fid}"></div>'
+                          f'<script type="application/json" data-figure="{fid}">'
+                          f"{_json_for_script(spec)}</script>")
+        if caption:
+            self.parts.append(f"<figcaption>{escape(caption)}</figcaption>")
+        if data is not None:
+            self.csv_dir.mkdir(exist_ok=True)
+            data.to_csv(self.csv_dir / f"{name}.csv", index=False)
+            href = escape(quote(f"report_data/{name}.csv"))
+            self.parts.append(f'<details><summary>numbers (<a href="{href}">{escape(name)}.csv'
+                              f"</a>)</summary>{_html_table(data)}</details>")
+        self.parts.append("</figure>")
+
+    def write_svg(self, name: str, text: str) -> None:
+        self.svg_dir.mkdir(exist_ok=True)
+        (self.svg_dir / f"{name}.svg").write_text(text, encoding="utf-8")
+
+
+def _fmt(v: Any) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if isinstance(v, float | np.floating):
+        return f"{float(v):.4g}"
+    if isinstance(v, list | tuple | np.ndarray):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def _html_table(df: pd.DataFrame, caption: str = "") -> str:
+    head = "".join(f"<th>{escape(str(c))}</th>" for c in df.columns)
+    rows = "".join("<tr>" + "".join(f"<td>{escape(_fmt(v))}</td>" for v in row) + "</tr>"
+                   for row in df.itertuples(index=False))
+    cap = f"<caption>{escape(caption)}</caption>" if caption else ""
+    return f'<table class="data">{cap}<thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>'
+
+
+def _decimated(mesh: Any) -> tuple[np.ndarray, np.ndarray]:
+    if len(mesh.faces) <= MAX_DISPLAY_FACES:
+        return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(mesh.vertices)),
+                                  o3d.utility.Vector3iVector(np.asarray(mesh.faces)))
+    m = m.simplify_quadric_decimation(target_number_of_triangles=MAX_DISPLAY_FACES)
+    return np.asarray(m.vertices), np.asarray(m.triangles)
+
+
+def _thin(points: np.ndarray, limit: int) -> np.ndarray:
+    step = max(1, math.ceil(len(points) / limit))
+    return points[::step]
+
+
+# --- sections ----------------------------------------------------------------------------------
+
+def _summary(page: _Page, manifest: dict[str, Any], plans: pd.DataFrame | None,
+             fingertips: pd.DataFrame | None) -> None:
+    page.h2("Run summary", "summary")
+    cats = manifest.get("catalogs", {})
+    rows = [{"catalog": k, "name": v.get("name"), "file": v.get("path"),
+             "sha256": str(v.get("sha256", ""))[:16]} for k, v in cats.items()]
+    params = manifest.get("parameters", {})
+    # the report's own build time is recorded after it is written: not part of the page
+    timings = {k: v for k, v in manifest.get("timings_s", {}).items() if k != "report"}
+    versions = manifest.get("versions", {})
+    boxes = [_html_table(pd.DataFrame(rows), "catalogs"),
+             _html_table(pd.DataFrame([{"stage": k, "seconds": v} for k, v in timings.items()]),
+                         "timings"),
+             _html_table(pd.DataFrame([{"package": k, "version": v} for k, v in versions.items()]
+                                      + [{"package": "git revision",
+                                          "version": manifest.get("git_revision")}]),
+                         "versions")]
+    for group, values in params.items():
+        flat_params = pd.json_normalize(values, sep=".").T.reset_index()
+        flat_params.columns = ["parameter", "value"]
+        boxes.append(_html_table(flat_params, f"{group} parameters and seeds"))
+    page.parts.append('<div class="cols">' + "".join(f"<div>{b}</div>" for b in boxes)
+                      + "</div>")
+    page.parts.append('<h3 id="failures">Failures</h3>')
+    fails: list[dict[str, Any]] = []
+    if plans is not None:
+        for r in plans[plans.status == "failed"].itertuples():
+            fails.append({"object": r.object, "stage": f"evaluate ({r.pair})",
+                          "message": r.message})
+    if fingertips is not None:
+        for r in fingertips[~fingertips.converged].itertuples():
+            fails.append({"object": f"fingertip {r.fingertip}", "stage": "design",
+                          "message": r.status})
+    for stage in manifest.get("stages_not_implemented", []):
+        fails.append({"object": "—", "stage": stage, "message": "stage not implemented yet"})
+    if fails:
+        page.parts.append('<div id="failure-list">' + _html_table(pd.DataFrame(fails))
+                          + "</div>")
+    else:
+        page.parts.append('<div id="failure-list"><p>No failures.</p></div>')
+    if plans is not None and (plans.status == "infeasible").any():
+        inf = plans[plans.status == "infeasible"][["object", "pair"]]
+        page.p(f"{len(inf)} plans found no candidate meeting eq. 11 (opening range and "
+               "antipodal tolerance): " + ", ".join(f"{o} × {p}" for o, p in
+                                                    inf.itertuples(index=False)) + ".")
+
+
+def _primitives(page: _Page, areas: pd.DataFrame | None, elbow: pd.DataFrame | None,
+                prim: pd.DataFrame | None) -> None:
+    page.h2("Contact primitives (Fig 6)", "primitives")
+    if elbow is None or prim is None or areas is None:
+        page.missing("No clustering in this run: the elbow and primitives tables are missing.")
+        return
+    chosen = int(elbow[elbow.chosen].k.iloc[0])
+    fig = go.Figure(go.Scatter(x=elbow.k, y=elbow.w * 1e6, mode="lines+markers", name="W(K)"))
+    fig.add_trace(go.Scatter(x=[chosen], y=elbow[elbow.chosen].w * 1e6, mode="markers",
+                             marker={"size": 16, "symbol": "circle-open", "color": "red"},
+                             name=f"chosen K = {chosen}"))
+    fig.update_layout(title="Elbow: mean in-class difference W(K)", xaxis_title="K",
+                      yaxis_title="W (mm²)", height=360)
+    data = elbow[["k", "w", "cost", "lower_bound", "optimal", "status", "expanded", "seconds",
+                  "chosen"]]
+    page.figure(fig, "elbow", data, "W(K) = Σ Γ(Q_k) / Σ |Q_k|(|Q_k| − 1); the knee by the "
+                "Kneedle rule. W is shown in mm² (γ in m² × 10⁶).")
+    page.write_svg("elbow", svg.line(list(elbow.k), [None if pd.isna(w) else w * 1e6
+                                                     for w in elbow.w],
+                                     "Elbow W(K)", "K", "W (mm²)", mark=chosen))
+    merged = areas[["area_id", "object", "grasp", "finger", "label", "n_points"]].merge(
+        prim[["area_id", "primitive"]], on="area_id")
+    ari = adjusted_rand_index(merged.primitive, merged.label)
+    page.p(f"K = {chosen}; agreement of the primitives with the catalog's geometry labels "
+           f"(adjusted Rand index): {ari:.3f}.")
+    page.table(merged, "contact areas per primitive")
+    points = store.points_from_column(store.read_table(page.run_dir, "contact_areas")
+                                      .column("points"))
+    fig = go.Figure()
+    cols = math.ceil(math.sqrt(len(points)))
+    primitive_of = dict(zip(merged.area_id, merged.primitive, strict=True))
+    for k, (row, pts) in enumerate(zip(merged.itertuples(), points, strict=True)):
+        colour = svg.PALETTE[int(primitive_of[row.area_id]) % len(svg.PALETTE)]
+        q = _thin(pts, MAX_AREA_POINTS) * 1e3
+        off = np.array([(k % cols) * 30.0, -(k // cols) * 30.0, 0.0])
+        fig.add_trace(go.Scatter3d(
+            x=q[:, 0] + off[0], y=q[:, 1] + off[1], z=q[:, 2], mode="markers",
+            marker={"size": 2, "color": colour},
+            name=f"area {row.area_id}: {row.object} ({row.label}) → primitive {row.primitive}"))
+    fig.update_layout(title="Training contact areas in their contact frames, coloured by "
+                      "primitive (mm)", height=560, scene={"aspectmode": "data"})
+    page.figure(fig, "areas", merged)
+
+
+def _fingertips(page: _Page, tips: pd.DataFrame | None, res: pd.DataFrame | None,
+                areas: pd.DataFrame | None, prim: pd.DataFrame | None) -> None:
+    page.h2("Fingertips (Fig 4, Fig 7)", "fingertips")
+    if tips is None or res is None or areas is None or prim is None:
+        page.missing("No fingertip designs in this run: the fingertips table is missing.")
+        return
+    page.table(tips[["fingertip", "primitive", "n_areas", "objective", "initial_objective",
+                     "converged", "status", "iterations", "seconds"]], "designs")
+    points = store.points_from_column(store.read_table(page.run_dir, "contact_areas")
+                                      .column("points"))
+    by_id = dict(zip(areas.area_id, points, strict=True))
+    for row in (dict(r) for r in tips.to_dict("records")):
+        if row["primitive"] is None or pd.isna(row["primitive"]):
+            continue
+        d = store.design_from_row({str(k): v for k, v in row.items()})
+        grid = bezier.discretise(d.control, (32, 32)).reshape(32, 32, 3) * 1e3
+        fig = go.Figure(go.Surface(x=grid[:, :, 0], y=grid[:, :, 1], z=grid[:, :, 2],
+                                   colorscale="Greys", opacity=0.8, showscale=False,
+                                   name=f"fingertip {row['fingertip']}"))
+        members = prim[prim.primitive == row["primitive"]].area_id
+        for aid in members:
+            q = _thin(by_id[aid], MAX_AREA_POINTS) * 1e3
+            fig.add_trace(go.Scatter3d(x=q[:, 0], y=q[:, 1], z=q[:, 2], mode="markers",
+                                       marker={"size": 2}, name=f"area {aid}"))
+        fig.update_layout(title=f"Fingertip {row['fingertip']} and its member contact areas "
+                          "(mm, contact frame)", height=460, scene={"aspectmode": "data"})
+        page.figure(fig, f"fingertip_{row['fingertip']}",
+                    None, f"Surface of fingertip {row['fingertip']} (grey) with the "
+                    f"{len(members)} areas of primitive {row['primitive']}.")
+    wide = res.pivot_table(index="area_id", columns=res.fingertip == "flat", values="rms_mm")
+    wide.columns = ["designed" if not c else "flat" for c in wide.columns]
+    wide = wide.reset_index().merge(areas[["area_id", "object", "label"]], on="area_id")
+    own = res[res.fingertip != "flat"][["area_id", "fingertip"]]
+    wide = wide.merge(own, on="area_id")
+    names = [f"{a} {o}" for a, o in zip(wide.area_id, wide.object, strict=True)]
+    fig = go.Figure([go.Bar(x=names, y=wide.designed, name="designed fingertip"),
+                     go.Bar(x=names, y=wide.flat, name="flat fingertip")])
+    fig.update_layout(barmode="group", title="Residual of every training area against its "
+                      "fingertip (RMS height error √γ)", yaxis_title="mm", height=380)
+    page.figure(fig, "design_residuals", wide[["area_id", "object", "label", "fingertip",
+                                               "designed", "flat"]])
+    page.write_svg("design_residuals", svg.grouped_bars(
+        names, {"designed": list(wide.designed), "flat": list(wide.flat)},
+        "Fig 7: design residuals", "RMS height error (mm)"))
+
+
+def _planning(page: _Page, plans: pd.DataFrame | None, points: pd.DataFrame | None,
+              manifest: dict[str, Any]) -> None:
+    page.h2("Planning on novel objects (Fig 5, Fig 10, Fig 11)", "planning")
+    if plans is None or points is None:
+        page.missing("No grasp planning in this run: the plans table is missing.")
+        return
+    ok = plans[plans.status == "ok"]
+    objects = list(dict.fromkeys(plans.object))
+    pairs = list(dict.fromkeys(plans.pair))
+    wide = plans.pivot_table(index="object", columns="pair", values="rms_mm").reindex(
+        index=objects, columns=pairs)
+    fig = go.Figure([go.Bar(x=objects, y=wide[p], name=p) for p in pairs])
+    fig.update_layout(barmode="group", title="Planner residual per object and fingertip pair "
+                      "(RMS height error per finger, √(cost/2))", yaxis_title="mm",
+                      height=400)
+    page.figure(fig, "planner_residuals", wide.reset_index(),
+                "Missing bars: no feasible grasp (or a failed object), see the summary.")
+    page.write_svg("planner_residuals", svg.grouped_bars(
+        objects, {p: [None if pd.isna(v) else float(v) for v in wide[p]] for p in pairs},
+        "Fig 11: planner residuals", "RMS height error (mm)"))
+    cat_path = manifest.get("catalogs", {}).get("benchmark", {}).get("path")
+    catalog = None
+    if cat_path and Path(cat_path).is_file():
+        try:
+            catalog = load_catalog(cat_path)
+        except TipforgeError as exc:
+            page.missing(f"Benchmark catalog {cat_path} cannot be read: {exc}")
+    else:
+        page.missing(f"Benchmark catalog {cat_path!r} is not available: the 3-D views of the "
+                     "planned grasps need its meshes.")
+    for obj in objects:
+        page.parts.append(f"<h3>{escape(obj)}</h3>")
+        rows = ok[ok.object == obj]
+        if rows.empty:
+            page.missing(f"No feasible grasp on {obj} for any pair.")
+            continue
+        fig = go.Figure()
+        if catalog is not None and obj in catalog.names:
+            try:
+                v, f = _decimated(build_mesh(catalog[obj]))
+                fig.add_trace(go.Mesh3d(x=v[:, 0] * 1e3, y=v[:, 1] * 1e3, z=v[:, 2] * 1e3,
+                                        i=f[:, 0], j=f[:, 1], k=f[:, 2], color="lightgrey",
+                                        opacity=0.5, name=obj, hoverinfo="name"))
+            except TipforgeError as exc:
+                page.missing(f"Mesh of {obj} cannot be built: {exc}")
+        for j, r in enumerate(rows.itertuples()):
+            colour = svg.PALETTE[j % len(svg.PALETTE)]
+            c = np.array([r.c1, r.c2]) * 1e3
+            fig.add_trace(go.Scatter3d(x=c[:, 0], y=c[:, 1], z=c[:, 2], mode="markers+lines",
+                                       marker={"size": 5, "color": colour},
+                                       line={"color": colour, "width": 3},
+                                       name=f"{r.pair}: contacts ({r.rms_mm:.3f} mm)"))
+            for cc, nn in ((r.c1, r.n1), (r.c2, r.n2)):
+                a = np.asarray(cc) * 1e3
+                z = -np.asarray(nn) * 8.0
+                y = np.asarray(r.pointing) * 8.0
+                seg = np.array([a - z, a, a, a + y])
+                fig.add_trace(go.Scatter3d(x=seg[:, 0], y=seg[:, 1], z=seg[:, 2], mode="lines",
+                                           line={"color": colour, "width": 2},
+                                           showlegend=False, hoverinfo="skip"))
+        first = rows.iloc[0]
+        sp = points[(points.object == obj) & (points.pair == first.pair)]
+        for level, grp in sp.groupby("level"):
+            q = np.stack(grp.point.to_numpy()) * 1e3
+            fig.add_trace(go.Scatter3d(x=q[:, 0], y=q[:, 1], z=q[:, 2], mode="markers",
+                                       marker={"size": 2, "color": LEVEL_COLOURS[
+                                           (int(level) - 1) % 3]},
+                                       name=f"searched, level {level} ({first.pair})",
+                                       visible="legendonly"))
+        fig.update_layout(title=f"{obj}: planned contacts and fingertip frames per pair (mm)",
+                          height=520, scene={"aspectmode": "data"})
+        cols = ["pair", "tip_a", "tip_b", "swapped", "cost", "rms_mm", "c1", "c2", "seconds"]
+        page.figure(fig, f"plan_{quote(obj, safe='')}", rows[cols],
+                    "Lines from each contact: −Z^F (the contact normal) and the pointing "
+                    "direction Y^F. Searched contacts per level (Fig 5) in the legend.")
+
+
+def _stability(page: _Page, run_dir: Path) -> None:
+    page.h2("Stability and robustness (Fig 13)", "stability")
+    if not (run_dir / "stability.parquet").is_file():
+        page.missing("Not computed in this run: the stability model (pull test and "
+                     "robustness, issue 6) has not landed yet, so there are no break forces "
+                     "to draw against the dynamometer's 30 N limit.")
+
+
+STYLE = """
+body{font-family:sans-serif;margin:1.5em auto;max-width:1200px;color:#222;padding:0 1em}
+h1{font-size:1.6em} h2{border-bottom:1px solid #ccc;margin-top:2em}
+table.data{border-collapse:collapse;font-size:.85em;margin:.6em 0}
+table.data td,table.data th{border:1px solid #ddd;padding:2px 6px;text-align:left}
+table.data caption{text-align:left;font-weight:bold;padding:.3em 0}
+.missing{color:#8a6d3b;background:#fcf8e3;padding:.5em;border:1px solid #faebcc}
+.cols{display:flex;flex-wrap:wrap;gap:0 2em;align-items:flex-start}
+figure{margin:1em 0} .plot{width:100%;min-height:300px} nav a{margin-right:1em}
+"""
+
+RENDER = """
+document.querySelectorAll('script[data-figure]').forEach(function (s) {
+  var spec = JSON.parse(s.textContent);
+  Plotly.newPlot(s.getAttribute('data-figure'), spec.data, spec.layout,
+                 {responsive: true, displaylogo: false});
+});
+"""
+
+
+def build_report(run_dir: str | Path) -> Path:
+    """Write ``run_dir/report.html`` (plus its CSV and SVG files); returns its path."""
+    run = Path(run_dir)
+    manifest = store.read_manifest(run)
+    areas = _table_or_none(run, "contact_areas")
+    elbow = _table_or_none(run, "elbow")
+    prim = _table_or_none(run, "primitives")
+    tips = _table_or_none(run, "fingertips")
+    res = _table_or_none(run, "design_residuals")
+    plans = _table_or_none(run, "plans")
+    points = _table_or_none(run, "plan_points")
+    page = _Page(run)
+    _summary(page, manifest, plans, tips)
+    _primitives(page, areas, elbow, prim)
+    _fingertips(page, tips, res, areas, prim)
+    _planning(page, plans, points, manifest)
+    _stability(page, run)
+    title = f"tipforge run {run.name}"
+    built = datetime.now(UTC).isoformat(timespec="seconds")
+    html = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{escape(title)}</title><style>{STYLE}</style>"
+            f"<script>{get_plotlyjs()}</script></head><body>"
+            f"<h1>{escape(title)}</h1>"
+            f"<p>{BUILD_MARK}built {escape(built)}{BUILD_MARK} from the tables in this folder; "
+            f"created {escape(str(manifest.get('created', '')))}.</p>"
+            '<nav><a href="#summary">summary</a><a href="#failures">failures</a>'
+            '<a href="#primitives">primitives</a><a href="#fingertips">fingertips</a>'
+            '<a href="#planning">planning</a><a href="#stability">stability</a>'
+            '<a href="../index.html">all runs</a></nav>'
+            + "\n".join(page.parts) + f"<script>{RENDER}</script></body></html>\n")
+    out = run / "report.html"
+    tmp = out.with_name(".report.html.tmp")
+    tmp.write_text(html, encoding="utf-8")
+    tmp.replace(out)
+    return out
+
+
+def _headline(run: Path) -> dict[str, Any] | None:
+    try:
+        manifest = store.read_manifest(run)
+    except TipforgeError:
+        return None
+    row: dict[str, Any] = {"run": run.name, "created": manifest.get("created", "")}
+    elbow = _table_or_none(run, "elbow")
+    if elbow is not None:
+        row["K"] = int(elbow[elbow.chosen].k.iloc[0])
+    res = _table_or_none(run, "design_residuals")
+    if res is not None:
+        row["design residual (mm)"] = float(res[res.fingertip != "flat"].rms_mm.mean())
+    plans = _table_or_none(run, "plans")
+    if plans is not None:
+        ok = plans[plans.status == "ok"]
+        for pair, v in ok.groupby("pair").rms_mm.mean().items():
+            row[f"planner {pair} (mm)"] = float(v)
+        flat_cost = ok[ok.pair == "flat-flat"].set_index("object").rms_mm
+        designed = ok[ok.pair != "flat-flat"].groupby("object").rms_mm.min()
+        common = designed.index.intersection(flat_cost.index)
+        row["designed beats flat (residual)"] = (
+            f"{int((designed[common] < flat_cost[common]).sum())}/{len(common)}")
+    return row
+
+
+def build_index(runs_root: str | Path) -> Path:
+    """Write ``runs_root/index.html``: every run's headline figures, newest first, and the
+    change between the two newest runs per object and pair."""
+    root = Path(runs_root)
+    runs = [r for r in (root.iterdir() if root.is_dir() else []) if (r / "manifest.json").is_file()]
+    heads = [h for h in (_headline(r) for r in runs) if h is not None]
+    heads.sort(key=lambda h: (h["created"], h["run"]), reverse=True)
+    parts = ["<h1>tipforge runs</h1>"]
+    if not heads:
+        parts.append('<p class="missing">No runs yet.</p>')
+    else:
+        df = pd.DataFrame(heads)
+        links = [f'<a href="{escape(r)}/report.html">{escape(r)}</a>' for r in df.run]
+        table = _html_table(df)
+        for r, link in zip(df.run, links, strict=True):
+            table = table.replace(f"<td>{escape(r)}</td>", f"<td>{link}</td>", 1)
+        parts.append(table)
+    if len(heads) >= 2:
+        new, old = heads[0]["run"], heads[1]["run"]
+        a, b = _table_or_none(root / new, "plans"), _table_or_none(root / old, "plans")
+        parts.append(f"<h2>Change from {escape(old)} to {escape(new)}</h2>")
+        if a is None or b is None:
+            parts.append('<p class="missing">One of the two runs has no plans table.</p>')
+        else:
+            m = a[["object", "pair", "rms_mm"]].merge(b[["object", "pair", "rms_mm"]],
+                                                      on=["object", "pair"], how="outer",
+                                                      suffixes=(" new", " old"))
+            m["change (mm)"] = m["rms_mm new"] - m["rms_mm old"]
+            parts.append(_html_table(m))
+    html = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>tipforge runs</title><style>{STYLE}</style></head><body>"
+            + "\n".join(parts) + "</body></html>\n")
+    out = root / "index.html"
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(".index.html.tmp")
+    tmp.write_text(html, encoding="utf-8")
+    tmp.replace(out)
+    return out
