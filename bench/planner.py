@@ -52,7 +52,7 @@ def main() -> None:
                    "fast_s": fast.seconds, "reference_s": ref.seconds,
                    "ratio": ref.seconds / fast.seconds, "candidates": cand,
                    "fast_cost": fast.cost, "reference_cost": ref.cost,
-                   "equal": abs(fast.cost - ref.cost) <= 1e-9 * max(ref.cost, 1e-300),
+                   "equal": bool(abs(fast.cost - ref.cost) <= 1e-9 * max(ref.cost, 1e-300)),
                    "iter16_s": big.seconds}
             rows.append(row)
             print(f"{name:<22} {pair:<10} {len(mesh.faces):>6} {fast.seconds:>8.2f} "
