@@ -29,7 +29,7 @@ import plotly.graph_objects as go
 from plotly.offline import get_plotlyjs
 
 from reports import svg
-from tipforge import bezier, store
+from tipforge import bezier, stages, store
 from tipforge.catalog import load_catalog
 from tipforge.clustering import adjusted_rand_index
 from tipforge.errors import TipforgeError
@@ -360,10 +360,39 @@ def _planning(page: _Page, plans: pd.DataFrame | None, points: pd.DataFrame | No
 
 def _stability(page: _Page, run_dir: Path) -> None:
     page.h2("Stability and robustness (Fig 13)", "stability")
-    if not (run_dir / "stability.parquet").is_file():
-        page.missing("Not computed in this run: the stability model (pull test and "
-                     "robustness, issue 6) has not landed yet, so there are no break forces "
-                     "to draw against the dynamometer's 30 N limit.")
+    stab = _table_or_none(run_dir, "stability")
+    rob = _table_or_none(run_dir, "robustness")
+    if stab is None or rob is None:
+        page.missing("Not computed in this run: the stability and robustness tables are "
+                     "missing, so there are no break forces to draw against the "
+                     "dynamometer's 30 N limit.")
+        return
+    if stab.empty:
+        page.missing("No feasible grasp in this run, so nothing was pull-tested.")
+        return
+    paper = stab[stab.direction.isin(["+X", "-X", "+Z", "-Z"])]
+    force = paper.groupby(["object", "pair"]).break_force.min().unstack()
+    objects, pairs = list(force.index), list(force.columns)
+    fig = go.Figure([go.Bar(x=objects, y=force[p], name=p) for p in pairs])
+    fig.add_hline(y=30.0, line_dash="dash", line_color="black",
+                  annotation_text="dynamometer limit 30 N")
+    fig.update_layout(barmode="group", title="Break force of the planned grasps: minimum over "
+                      "±X^F, ±Z^F (model, uncapped)", yaxis_title="N", height=420)
+    page.figure(fig, "break_force", force.reset_index(),
+                "The model's pull test (tipforge.stability): soft Winkler pads, Coulomb "
+                "friction with elastic stick, a force-controlled gripper.")
+    page.write_svg("break_force", svg.grouped_bars(
+        objects, {p: [None if pd.isna(v) else float(v) for v in force[p]] for p in pairs},
+        "Fig 13: break force (min over ±X, ±Z)", "N", hline=30.0))
+    success = rob.pivot_table(index="object", columns="pair", values="success")
+    fig = go.Figure([go.Bar(x=list(success.index), y=success[p], name=p)
+                     for p in success.columns])
+    fig.update_layout(barmode="group", title="Robustness: probability of holding the stated "
+                      "pull under positioning and friction errors", yaxis_title="probability",
+                      height=380)
+    page.figure(fig, "robustness", rob)
+    lines = stages.stability_summary(run_dir)
+    page.parts.append("<ul>" + "".join(f"<li>{escape(x)}</li>" for x in lines) + "</ul>")
 
 
 STYLE = """

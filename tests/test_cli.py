@@ -29,7 +29,8 @@ def test_run_writes_areas_and_differences(tmp_path):
     result = runner.invoke(app, ["run", "--runs-root", str(runs), "--benchmark",
                                  str(cat / "small.yaml")])
     assert result.exit_code == 0, result.output
-    (run_dir,) = list(runs.iterdir())
+    (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
+    assert (runs / "index.html").is_file()
     assert f"output: {run_dir}" in result.output
     areas = store.read_table(run_dir, "contact_areas")
     diffs = store.read_table(run_dir, "differences")
@@ -53,6 +54,11 @@ def test_run_writes_areas_and_differences(tmp_path):
     good = plans[plans.object != "broken"]
     assert (good.status == "ok").all()
     assert store.read_table(run_dir, "plan_points").num_rows > 0
+    stab = store.read_table(run_dir, "stability").to_pandas()
+    assert len(stab) == 6 * len(good)  # six pull directions per feasible grasp
+    rob = store.read_table(run_dir, "robustness").to_pandas()
+    assert len(rob) == len(good) and rob.success.between(0, 1).all()
+    assert "beats flat-flat" in result.output
     manifest = store.read_manifest(run_dir)
     assert manifest["parameters"]["design"]["seed"] == manifest["seed"]
     assert len(manifest["catalogs"]["training"]["sha256"]) == 64

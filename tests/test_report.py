@@ -120,4 +120,4 @@ def test_report_in_a_real_browser(run_dir, tmp_path):
     assert "broken-scan" in failures
     assert images == 0 and dialogs == []
     assert EVIL in text  # shown as text
-    assert "Not computed in this run" in text  # a missing section says so in words
+    assert "dynamometer limit 30 N" in text

@@ -73,7 +73,7 @@ def run(
 
         plans_path = stages.timed(timings, "evaluate", lambda: stages.evaluate(
             run_dir, bench, eval_params, plan_progress))
-        missing = ["stability"]
+        missing: list[str] = []
         store.write_manifest(run_dir, stages.manifest(
             {"training": cat, "benchmark": bench},
             {"design": params.as_dict(), "evaluate": eval_params.as_dict()}, timings, missing))
@@ -99,7 +99,9 @@ def run(
             by_pair = ok.groupby("pair").rms_mm.mean().sort_values()
             typer.echo("  mean planner residual (RMS per finger, mm): " + ", ".join(
                 f"{p} {v:.3f}" for p, v in by_pair.items()))
-        typer.echo(f"  not implemented yet: {', '.join(missing)}")
+        summary = stages.stability_summary(run_dir)
+        for line in summary:
+            typer.echo(f"  {line}")
         report = stages.timed(timings, "report", lambda: _build_report(run_dir))
         store.write_manifest(run_dir, {**store.read_manifest(run_dir), "timings_s": timings})
         typer.echo(f"output: {run_dir}")

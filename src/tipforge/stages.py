@@ -27,6 +27,7 @@ from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, export_3mf, export_stl, flat, solid
 from tipforge.planner import PlannerParams, plan
 from tipforge.shapes import build_mesh
+from tipforge.stability import StabilityParams, pull_test, robustness
 from tipforge.training import catalog_areas, object_seed
 
 
@@ -147,6 +148,10 @@ class EvaluateParams:
     """
 
     planner: PlannerParams = field(default_factory=lambda: PlannerParams(iterations=9))
+    stability: StabilityParams = field(default_factory=StabilityParams)
+    #: Monte Carlo samples per grasp; 24 keeps the default run of 70 plans within about two
+    #: minutes here (robustness() itself defaults to 200, for a study of a few grasps).
+    robustness_samples: int = 24
     seed: int = DEFAULT_SEED
     pairs: tuple[tuple[str, str], ...] | None = None
 
@@ -180,6 +185,8 @@ def plan_object(run_dir: Path, obj: CatalogObject, pair: tuple[str, str],
     seed_gen = object_seed(params.seed, obj.name)  # same samples for every pair: paired tests
     seed = int(seed_gen.integers(2**31))
     points: list[dict[str, Any]] = []
+    stab: list[dict[str, Any]] = []
+    rob: list[dict[str, Any]] = []
     try:
         for tip in pair:
             if tip not in designs:
@@ -189,6 +196,9 @@ def plan_object(run_dir: Path, obj: CatalogObject, pair: tuple[str, str],
         result = plan(mesh, designs[pair[0]], designs[pair[1]], params.planner, rng=seed)
         row = store.plan_row(obj.name, name, pair[0], pair[1], result, seed)
         points = store.plan_points_rows(obj.name, name, result)
+        if result.feasible:
+            stab, rob = score_grasp(mesh, result, designs[pair[0]], designs[pair[1]],
+                                    obj.name, name, params, seed)
     except TipforgeError as exc:
         row = store.plan_row(obj.name, name, pair[0], pair[1], None, seed, status="failed",
                              message=str(exc))
@@ -197,13 +207,41 @@ def plan_object(run_dir: Path, obj: CatalogObject, pair: tuple[str, str],
     store.write_table(parts, f"plans__{key}", store.rows_table("plans", [row]), schema="plans")
     store.write_table(parts, f"plan_points__{key}", store.rows_table("plan_points", points),
                       schema="plan_points")
+    store.write_table(parts, f"stability__{key}", store.rows_table("stability", stab),
+                      schema="stability")
+    store.write_table(parts, f"robustness__{key}", store.rows_table("robustness", rob),
+                      schema="robustness")
     return row
 
 
+#: The paper's dynamometer limit (Fig 13): stored forces are uncapped; this is the capped copy.
+DYNAMOMETER_LIMIT = 30.0
+
+
+def score_grasp(mesh: Any, result: Any, tip_a: Design, tip_b: Design, obj: str, pair: str,
+                params: EvaluateParams, seed: int) -> tuple[list[dict[str, Any]],
+                                                            list[dict[str, Any]]]:
+    """Pull test and robustness of a planned grasp → ``stability`` and ``robustness`` rows.
+    The robustness seed depends on the object only, so every pair on an object meets the same
+    perturbations (a paired comparison)."""
+    sp = params.stability
+    test = pull_test(mesh, result, tip_a, tip_b, sp, rng=seed)
+    stab = [{"object": obj, "pair": pair, "direction": d, "break_force": f,
+             "capped": min(f, DYNAMOMETER_LIMIT), "grip_force": sp.grip_force, "mu": sp.mu}
+            for d, f in test.force.items()]
+    rseed = int(object_seed(params.seed + 1, obj).integers(2**31))
+    r = robustness(mesh, result, tip_a, tip_b, sp, samples=params.robustness_samples,
+                   rng=rseed)
+    rob = [{"object": obj, "pair": pair, "success": r.success, "mean_force": r.mean_force,
+            "p5_force": r.p5_force, "pull": r.pull, "samples": r.samples, "seed": rseed}]
+    return stab, rob
+
+
 def merge_plans(run_dir: Path) -> Path:
-    """Concatenate the per-(object, pair) part files into ``plans`` and ``plan_points``."""
+    """Concatenate the per-(object, pair) part files into ``plans``, ``plan_points``,
+    ``stability`` and ``robustness``."""
     parts = Path(run_dir) / "parts"
-    for table in ("plan_points", "plans"):
+    for table in ("plan_points", "stability", "robustness", "plans"):
         files = sorted(parts.glob(f"{table}__*.parquet"))
         tables = [store.read_table(parts, f.stem, schema=table) for f in files]
         merged = (pa.concat_tables(tables) if tables
@@ -249,3 +287,31 @@ def timed(timings: dict[str, float], name: str, fn: Callable[[], Any]) -> Any:
     out = fn()
     timings[name] = round(time.perf_counter() - t0, 4)
     return out
+
+
+def stability_summary(run_dir: Path) -> list[str]:
+    """The paper's comparison in words: on how many objects each designed pair beats the flat
+    pair in break force (min over the paper's four directions) and in robustness."""
+    stab = store.read_table(run_dir, "stability").to_pandas()
+    rob = store.read_table(run_dir, "robustness").to_pandas()
+    if stab.empty:
+        return ["stability: no feasible grasp to test"]
+    paper = stab[stab.direction.isin(["+X", "-X", "+Z", "-Z"])]
+    force = paper.groupby(["object", "pair"]).break_force.min().unstack()
+    success = rob.set_index(["object", "pair"]).success.unstack()
+    lines = []
+    for pair in [p for p in force.columns if p != "flat-flat"]:
+        if "flat-flat" not in force.columns:
+            break
+        both = force[[pair, "flat-flat"]].dropna()
+        wins = int((both[pair] > both["flat-flat"]).sum())
+        # robustness: the higher success probability; on a tie (both always hold) the higher
+        # 5th-percentile break force under the same perturbations
+        p5 = rob.set_index(["object", "pair"]).p5_force.unstack()
+        rb = success[[pair, "flat-flat"]].dropna()
+        better = (rb[pair] > rb["flat-flat"]) | ((rb[pair] == rb["flat-flat"]) & (
+            p5.loc[rb.index, pair] > p5.loc[rb.index, "flat-flat"]))
+        rwins = int(better.sum())
+        lines.append(f"{pair} beats flat-flat: break force on {wins}/{len(both)} objects, "
+                     f"robustness on {rwins}/{len(rb)}")
+    return lines or ["stability: no designed pair to compare with the flat pair"]

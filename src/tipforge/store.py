@@ -141,6 +141,30 @@ SCHEMAS: dict[str, pa.Schema] = {
             "on c2; rms_mm is √(cost/2), the mean RMS height error per finger; per-level "
             "counts of Algorithm 2 as lists.",
     ),
+    "stability": _schema(
+        ("object", pa.string(), False),
+        ("pair", pa.string(), False),
+        ("direction", pa.string(), False),
+        ("break_force", pa.float64(), False),
+        ("capped", pa.float64(), False),
+        ("grip_force", pa.float64(), False),
+        ("mu", pa.float64(), False),
+        doc="Pull-test break force per direction of the first finger's frame (N, uncapped) "
+            "and capped at the paper's 30 N dynamometer limit.",
+    ),
+    "robustness": _schema(
+        ("object", pa.string(), False),
+        ("pair", pa.string(), False),
+        ("success", pa.float64(), False),
+        ("mean_force", pa.float64(), False),
+        ("p5_force", pa.float64(), False),
+        ("pull", pa.float64(), False),
+        ("samples", pa.int32(), False),
+        ("seed", pa.int64(), False),
+        doc="Monte Carlo over positioning error and friction: probability of resisting the "
+            "stated pull in every paper direction, mean and 5th percentile of the minimum "
+            "break force (N); the same seed per object for every pair (paired).",
+    ),
     "plan_points": _schema(
         ("object", pa.string(), False),
         ("pair", pa.string(), False),

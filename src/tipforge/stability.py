@@ -1,0 +1,427 @@
+"""Grasp stability and robustness: a quasi-static soft-contact model of the paper's pull test.
+
+The paper measures stability with a dynamometer that pulls the grasped object through its
+centre of mass until the grasp breaks (Fig 12-13, capped at 30 N). This module replaces the
+dynamometer by a rerunnable model; every formula and default is stated here.
+
+Pads. Each fingertip is a soft layer of thickness ``s`` on a rigid core, its contact surface the
+designed Bézier surface, discretised into ``n × n`` elements of projected area
+``A = w·l / n²``. The layer is a Winkler bed: an element pressed ``δ`` into the object carries
+the normal pressure ``p = (E / s)·δ`` along its surface normal (``δ`` capped at ``s``, where the
+rigid core is reached and the stiffness rises a hundredfold). Young's modulus from Shore A
+hardness by Gent's relation (A. N. Gent, "On the relation between indentation hardness and
+Young's modulus", Trans. Inst. Rubber Ind. 34, 46-57, 1958):
+``E [MPa] = 0.0981 (56 + 7.62336 S) / (0.137505 (254 - 2.54 S))``; the paper's TangoBlackPlus is
+near Shore A 27, which gives E ≈ 1.0 MPa.
+
+Object. Around each contact the object's sampled surface is expressed in the pad's frame and
+rasterised into a height field ``z_obj(x, y)`` (the nearest sampled point within
+``raster_reach`` of each cell; cells farther from any point are empty and carry no contact).
+
+Closing. Each pad moves along its ``Z^F`` until its normal force equals the grip force ``F``
+(bisection on the pad's advance; both pads push with ``F``, so the object is in equilibrium).
+
+Pull. The object is displaced quasi-statically by ``λ e`` (``e`` a unit direction, λ from 0 to
+``max_displacement`` in ``steps``). The gripper holds its grip force: at each step both fingers
+retract (or advance) by the same amount until their mean axial force is ``F`` again, as a
+force-controlled symmetric parallel gripper does. Every element's penetration is recomputed
+from the displaced surface; its friction is an elastic stick of shear stiffness
+``G / s = E / (3 s)`` (an incompressible layer) on the tangential displacement, capped by
+Coulomb's ``μ p A`` (slip). The resistance is
+``-e · Σ (normal + friction forces on the object)``; the break force is its peak over the pull.
+Directions: ±X^F, ±Y^F, ±Z^F of the first finger's frame; ``min_paper`` is the minimum over the
+paper's four (±X^F, ±Z^F), ``min_all`` over all six. Forces are stored uncapped; the report
+draws the dynamometer's 30 N line.
+
+Closed forms that anchor the tests: flat pads on a flat face pulled in the pad plane resist
+exactly ``2 μ F`` (every element slips; the normal forces do not change); with μ = 0 they resist
+nothing. Curved pads on matching geometry add the normal forces of the flanks the object
+pushes into (the "geometric interlock" the paper credits for its results).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+from tipforge import bezier
+from tipforge.checks import FloatArray, check_vector
+from tipforge.errors import TipforgeError
+from tipforge.fingertip import Design
+from tipforge.frames import contact_frame, random_rotation, rotation_about
+from tipforge.sampling import PointCloud, check_mesh, sample_surface
+
+#: The paper's four pull directions (Fig 12) and the two along Y^F.
+DIRECTIONS = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
+PAPER_DIRECTIONS = ("+X", "-X", "+Z", "-Z")
+#: Bisection budget for the closing displacement (halves a 60 mm bracket: 40 reach 1e-14 m).
+CLOSING_ITERATIONS = 40
+#: Stiffness factor beyond full compression of the layer (the rigid core).
+CORE_STIFFNESS_FACTOR = 100.0
+#: Bisection budget for the gripper's opening at each pull step (halves a ~26 mm bracket:
+#: 18 iterations reach 0.1 µm, far below the pads' sub-millimetre penetrations).
+OPENING_ITERATIONS = 18
+
+
+def shore_a_to_modulus(shore_a: float) -> float:
+    """Young's modulus (Pa) from Shore A hardness by Gent's relation (1958)."""
+    s = float(shore_a)
+    if not 0 < s < 100:
+        raise TipforgeError(f"Expected a Shore A hardness in (0, 100), got {shore_a!r}")
+    return 0.0981 * (56 + 7.62336 * s) / (0.137505 * (254 - 2.54 * s)) * 1e6
+
+
+class StabilityError(TipforgeError):
+    """Bad input to the stability model."""
+
+
+@dataclass(frozen=True)
+class StabilityParams:
+    """Parameters of the pull-test model (SI units); defaults and where they come from.
+
+    mu: 0.5, a conservative rubber-on-plastic friction coefficient (printed rubber-like
+        materials on dry plastic or wood measure roughly 0.5-1.0).
+    grip_force: 20 N per pad, a moderate hold for a Baxter-class electric parallel gripper.
+    pad_thickness: 3 mm, the soft layer under the surface of the printed fingertip
+        (``fingertip.BaseSpec.pad_thickness``).
+    shore_a: 27, the paper's TangoBlackPlus (Stratasys rubber-like PolyJet material).
+    modulus: Young's modulus; None derives it from ``shore_a`` (Gent 1958): ≈ 1.0 MPa.
+    elements: pad elements per side (16² = 256, 1.25 mm on a 20 mm pad, at the object's
+        ~1 mm sampling).
+    max_displacement: 20 mm of pull, one pad length: past it the object has left the pads.
+    steps: pull steps (1 mm each by default).
+    raster: object height-field cell (1 mm, the sampling spacing; bilinear between cells).
+    raster_reach: a cell farther than 2 mm from every sampled point is empty (off the object).
+    density: object samples per m² around the contacts (defaults.SAMPLING_DENSITY).
+    """
+
+    mu: float = 0.5
+    grip_force: float = 20.0
+    pad_thickness: float = 0.003
+    shore_a: float = 27.0
+    modulus: float | None = None
+    elements: int = 16
+    max_displacement: float = 0.020
+    steps: int = 20
+    raster: float = 0.001
+    raster_reach: float = 0.002
+    density: float = 1.0e6
+
+    def __post_init__(self) -> None:
+        for name in ("grip_force", "pad_thickness", "max_displacement", "raster",
+                     "raster_reach", "density"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise StabilityError(f"Expected {name} > 0, got {v!r}")
+        if not (np.isfinite(self.mu) and self.mu >= 0):
+            raise StabilityError(f"Expected mu ≥ 0, got {self.mu!r}")
+        if self.modulus is not None and not self.modulus > 0:
+            raise StabilityError(f"Expected modulus > 0 Pa, got {self.modulus!r}")
+        if int(self.elements) < 2 or int(self.steps) < 1:
+            raise StabilityError(f"Expected elements ≥ 2 and steps ≥ 1, got {self.elements}, "
+                                 f"{self.steps}")
+        shore_a_to_modulus(self.shore_a)
+
+    @property
+    def young(self) -> float:
+        return self.modulus if self.modulus is not None else shore_a_to_modulus(self.shore_a)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class PullTest:
+    """Break force per direction (N, uncapped), and the minima the paper reports."""
+
+    force: dict[str, float]
+    min_paper: float
+    min_all: float
+    contact_area: tuple[float, float]  # m² in contact after closing, per pad
+
+
+@dataclass(frozen=True)
+class Robustness:
+    """Monte Carlo over positioning error and friction (paired by seed across pairs)."""
+
+    success: float
+    mean_force: float
+    p5_force: float
+    samples: int
+    seed: int | None
+    pull: float
+    forces: FloatArray
+    residuals: FloatArray
+
+
+@dataclass(frozen=True)
+class GraspSpec:
+    """A grasp as the model needs it: contacts, outward normals and the shared pointing."""
+
+    c1: FloatArray
+    c2: FloatArray
+    n1: FloatArray
+    n2: FloatArray
+    pointing: FloatArray
+    swapped: bool = False
+
+
+def as_grasp(grasp: Any) -> GraspSpec:
+    """A :class:`GraspSpec` from a planner ``GraspPlan``/``Grasp`` or a GraspSpec."""
+    g = getattr(grasp, "best", grasp) if not isinstance(grasp, GraspSpec) else grasp
+    if g is None:
+        raise StabilityError("Expected a feasible grasp, got a plan without one")
+    v = {k: check_vector(getattr(g, k), k, nonzero=k[0] != "c")
+         for k in ("c1", "c2", "n1", "n2", "pointing")}
+    return GraspSpec(c1=v["c1"], c2=v["c2"], n1=v["n1"], n2=v["n2"], pointing=v["pointing"],
+                     swapped=bool(getattr(g, "swapped", False)))
+
+
+def _penetration(gap: FloatArray, advance: float | FloatArray) -> FloatArray:
+    d = gap + np.asarray(advance)[..., None]
+    return np.where(np.isfinite(d), np.maximum(d, 0.0), 0.0)
+
+
+class _Pad:
+    """One fingertip in its contact frame: element positions, normals, the object's raster."""
+
+    def __init__(self, design: Design, frame: FloatArray, centre: FloatArray,
+                 cloud: PointCloud, params: StabilityParams) -> None:
+        n = int(params.elements)
+        u = (np.arange(n) + 0.5) / n
+        grid_u, grid_v = np.meshgrid(u, u, indexing="ij")
+        uu, vv = grid_u.reshape(-1), grid_v.reshape(-1)
+        c = design.control
+        self.xyz = bezier.evaluate(c, uu, vv)
+        bu, dbu, _ = bezier.bernstein_derivatives(c.shape[0] - 1, uu)
+        bv, dbv, _ = bezier.bernstein_derivatives(c.shape[1] - 1, vv)
+        z = c[:, :, 2]
+        zu = np.einsum("pi,pj,ij->p", dbu, bv, z) / design.tip.length  # dz/dy
+        zv = np.einsum("pi,pj,ij->p", bu, dbv, z) / design.tip.width   # dz/dx
+        normal = np.column_stack([-zv, -zu, np.ones_like(zv)])          # into the object (+z)
+        self.normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+        self.area = design.tip.width * design.tip.length / n**2
+        self.frame, self.centre = frame, centre
+        self.k = params.young / params.pad_thickness
+        self.kt = self.k / 3.0
+        self.s = params.pad_thickness
+        # object raster in the pad frame, wide enough for the pull
+        local = (cloud.points - centre) @ frame
+        facing = (cloud.normals @ frame[:, 2]) < 0
+        margin = params.max_displacement + params.raster_reach
+        hw, hl = design.tip.width / 2 + margin, design.tip.length / 2 + margin
+        near = facing & (np.abs(local[:, 0]) <= hw) & (np.abs(local[:, 1]) <= hl) & (
+            np.abs(local[:, 2]) <= design.tip.depth + margin)
+        pts = local[near]
+        self.r0 = np.array([-hw, -hl])
+        self.h = params.raster
+        nx, ny = int(np.ceil(2 * hw / self.h)) + 1, int(np.ceil(2 * hl / self.h)) + 1
+        gx, gy = np.meshgrid(self.r0[0] + self.h * np.arange(nx),
+                             self.r0[1] + self.h * np.arange(ny), indexing="ij")
+        field = np.full(gx.shape, np.nan)
+        if len(pts):
+            d, idx = cKDTree(pts[:, :2]).query(np.column_stack([gx.reshape(-1),
+                                                                gy.reshape(-1)]))
+            zf = pts[idx, 2]
+            zf[d > params.raster_reach] = np.nan
+            field = zf.reshape(gx.shape)
+        self.field = field
+
+    def object_height(self, xy: FloatArray) -> FloatArray:
+        """Bilinear height of the object's raster at (..., 2) points; NaN off the object."""
+        g = (xy - self.r0) / self.h
+        i0 = np.floor(g[..., 0]).astype(np.int64)
+        j0 = np.floor(g[..., 1]).astype(np.int64)
+        fx, fy = g[..., 0] - i0, g[..., 1] - j0
+        nx, ny = self.field.shape
+        ok = (i0 >= 0) & (j0 >= 0) & (i0 < nx - 1) & (j0 < ny - 1)
+        i0c, j0c = np.clip(i0, 0, nx - 2), np.clip(j0, 0, ny - 2)
+        f = self.field
+        z = ((1 - fx) * (1 - fy) * f[i0c, j0c] + fx * (1 - fy) * f[i0c + 1, j0c]
+             + (1 - fx) * fy * f[i0c, j0c + 1] + fx * fy * f[i0c + 1, j0c + 1])
+        return np.where(ok, z, np.nan)
+
+    def gap(self, shift: FloatArray) -> FloatArray:
+        """Per element, pad height minus the shifted object's height (..., E); NaN off the
+        object. The penetration at pad advance ``a`` is ``max(0, gap + a)``."""
+        xy = self.xyz[..., :2] - shift[..., None, :2]
+        return self.xyz[:, 2] - (self.object_height(xy) + shift[..., None, 2])
+
+    def penetration(self, advance: float | FloatArray, shift: FloatArray) -> FloatArray:
+        """Penetration (m, ≥ 0) of every element for pad advance and object shift (frame)."""
+        return _penetration(self.gap(shift), advance)
+
+    def pressure(self, delta: FloatArray) -> FloatArray:
+        soft = np.minimum(delta, self.s)
+        return self.k * soft + CORE_STIFFNESS_FACTOR * self.k * (delta - soft)
+
+    def close(self, force: float) -> float:
+        """Advance along Z^F at which the pad's normal force is ``force`` (bisection)."""
+        gap = self.gap(np.zeros((1, 3)))
+
+        def normal_force(a: float) -> float:
+            p = self.pressure(_penetration(gap, np.array([a])))[0]
+            return float(np.sum(p * self.area * self.normal[:, 2]))
+
+        lo, hi = -self.s * 10, self.s * 10
+        if normal_force(hi) < force:
+            raise StabilityError(f"the pad cannot reach a grip force of {force} N: the object "
+                                 f"is not under it")
+        for _ in range(CLOSING_ITERATIONS):
+            mid = 0.5 * (lo + hi)
+            if normal_force(mid) < force:
+                lo = mid
+            else:
+                hi = mid
+        return hi
+
+
+def _resistance(pad: _Pad, delta: FloatArray, shifts: FloatArray, mu: float) -> FloatArray:
+    """Force on the object (world, N) from one pad: element penetrations ``delta`` (..., E)
+    for object shifts (..., 3) in world."""
+    local = shifts @ pad.frame                                 # (..., 3) in the pad frame
+    p = pad.pressure(delta) * pad.area                         # normal force per element
+    normal = p[..., None] * pad.normal                         # (..., E, 3) on the object
+    # elastic stick on the tangential displacement, capped by Coulomb (slip)
+    dn = np.einsum("...k,ek->...e", local, pad.normal)
+    tangential = local[..., None, :] - dn[..., None] * pad.normal
+    stick = -pad.kt * pad.area * tangential
+    mag = np.linalg.norm(stick, axis=-1)
+    limit = mu * p
+    scale = np.where(mag > limit, limit / np.maximum(mag, 1e-300), 1.0)
+    friction = stick * scale[..., None] * (delta > 0)[..., None]
+    total_local = (normal + friction).sum(axis=-2)
+    return total_local @ pad.frame.T
+
+
+def _pads(mesh_or_cloud: trimesh.Trimesh | PointCloud, g: GraspSpec, tip_a: Design,
+          tip_b: Design, params: StabilityParams, rng: Any) -> tuple[_Pad, _Pad]:
+    if isinstance(mesh_or_cloud, PointCloud):
+        cloud = mesh_or_cloud
+    else:
+        check_mesh(mesh_or_cloud)
+        cloud = sample_surface(mesh_or_cloud, params.density, rng)
+    on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
+    f1 = contact_frame(g.n1, g.pointing)
+    f2 = contact_frame(g.n2, g.pointing)
+    return _Pad(on1, f1, g.c1, cloud, params), _Pad(on2, f2, g.c2, cloud, params)
+
+
+def _break_forces(p1: _Pad, p2: _Pad, params: StabilityParams, mu: float,
+                  directions: FloatArray) -> tuple[FloatArray, tuple[float, float]]:
+    a1 = p1.close(params.grip_force)
+    a2 = p2.close(params.grip_force)
+    lam = np.linspace(0.0, params.max_displacement, int(params.steps) + 1)[1:]
+    shifts = lam[None, :, None] * directions[:, None, :]      # (D, S, 3) world
+    g1, g2 = p1.gap(shifts @ p1.frame), p2.gap(shifts @ p2.frame)
+
+    def axial(pad: _Pad, gap: FloatArray, advance: FloatArray) -> FloatArray:
+        p = pad.pressure(_penetration(gap, advance)) * pad.area
+        return np.asarray(np.sum(p * pad.normal[:, 2], axis=-1))
+
+    # The gripper holds its grip force: at every step both fingers retract by the same r
+    # (a symmetric parallel gripper) until their mean axial force is F again. A ridge that
+    # climbs a pad's flank pushes the fingers apart instead of meeting an ever stiffer wall.
+    lo = np.full(shifts.shape[:2], -p1.s)
+    hi = np.full(shifts.shape[:2], params.max_displacement + 2 * p1.s)
+    for _ in range(OPENING_ITERATIONS):
+        mid = 0.5 * (lo + hi)
+        squeeze = 0.5 * (axial(p1, g1, a1 - mid) + axial(p2, g2, a2 - mid))
+        low = squeeze < params.grip_force
+        hi = np.where(low, mid, hi)
+        lo = np.where(low, lo, mid)
+    r = hi
+    total = (_resistance(p1, _penetration(g1, a1 - r), shifts, mu)
+             + _resistance(p2, _penetration(g2, a2 - r), shifts, mu))
+    resist = -np.einsum("dsk,dk->ds", total, directions)
+    area = tuple(float(np.count_nonzero(p.penetration(np.array([a]), np.zeros((1, 3)))[0])
+                       * p.area) for p, a in ((p1, a1), (p2, a2)))
+    return np.max(np.maximum(resist, 0.0), axis=1), (area[0], area[1])
+
+
+def pull_test(mesh: trimesh.Trimesh | PointCloud, grasp: Any, tip_a: Design, tip_b: Design,
+              params: StabilityParams | None = None,
+              rng: np.random.Generator | int | None = 0) -> PullTest:
+    """Break force of a grasp in the six pull directions (see the module doc)."""
+    params = params or StabilityParams()
+    g = as_grasp(grasp)
+    p1, p2 = _pads(mesh, g, tip_a, tip_b, params, np.random.default_rng(rng))
+    dirs = np.concatenate([p1.frame.T, -p1.frame.T])[[0, 3, 1, 4, 2, 5]]  # +X -X +Y -Y +Z -Z
+    forces, area = _break_forces(p1, p2, params, params.mu, dirs)
+    out = {name: float(f) for name, f in zip(DIRECTIONS, forces, strict=True)}
+    return PullTest(force=out, min_paper=min(out[d] for d in PAPER_DIRECTIONS),
+                    min_all=min(out.values()), contact_area=area)
+
+
+def perturbations(samples: int, rng: np.random.Generator | int | None,
+                  sigma_translation: float = 0.001, sigma_rotation: float = np.deg2rad(2.0),
+                  mu_range: tuple[float, float] = (0.3, 0.8)) -> list[tuple[FloatArray,
+                                                                             FloatArray, float]]:
+    """Seeded samples of (rotation, translation, μ) of the gripper relative to the object:
+    translation ~ N(0, σ_t²) per axis (1 mm: a calibrated arm with a depth camera), rotation
+    ~ N(0, σ_r²) about a uniform axis (2°), μ ~ U(0.3, 0.8) (dry to clean rubber on plastic).
+    The same seed gives the same samples, so two fingertip pairs on one object are compared on
+    identical perturbations (paired)."""
+    gen = np.random.default_rng(rng)
+    out = []
+    for _ in range(int(samples)):
+        axis = random_rotation(gen)[:, 0]
+        rot = rotation_about(axis, float(gen.normal(scale=sigma_rotation)))
+        out.append((rot, gen.normal(scale=sigma_translation, size=3),
+                    float(gen.uniform(*mu_range))))
+    return out
+
+
+def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
+               params: StabilityParams | None = None, samples: int = 200,
+               rng: np.random.Generator | int | None = None, pull: float = 5.0) -> Robustness:
+    """Monte Carlo over positioning error and friction (see :func:`perturbations`): the
+    probability that the perturbed grasp still resists ``pull`` newtons (default 5 N, about a
+    0.5 kg payload) in every paper direction, the mean and 5th percentile of ``min_paper``, and
+    each sample's residual γ of the perturbed contacts."""
+    from tipforge.contact import difference
+
+    params = params or StabilityParams()
+    g = as_grasp(grasp)
+    seed = None if rng is None or isinstance(rng, np.random.Generator) else int(rng)
+    gen = np.random.default_rng(rng)
+    cloud = sample_surface(mesh, params.density, gen)
+    centre = 0.5 * (g.c1 + g.c2)
+    forces, resid = [], []
+    on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
+    tips_pts = [bezier.discretise(t.control, (48, 48)) for t in (on1, on2)]
+    for rot, shift, mu in perturbations(samples, gen):
+        moved = GraspSpec(c1=rot @ (g.c1 - centre) + centre + shift,
+                          c2=rot @ (g.c2 - centre) + centre + shift, n1=rot @ g.n1,
+                          n2=rot @ g.n2, pointing=rot @ g.pointing, swapped=g.swapped)
+        try:
+            p1, p2 = _pads(cloud, moved, tip_a, tip_b, params, None)
+            dirs = np.stack([p1.frame[:, 0], -p1.frame[:, 0], p1.frame[:, 2], -p1.frame[:, 2]])
+            f, _ = _break_forces(p1, p2, params, mu, dirs)
+            forces.append(float(f.min()))
+        except StabilityError:
+            forces.append(0.0)  # a pad that cannot close on the object holds nothing
+        r = 0.0
+        for pad, tp in ((p1, tips_pts[0]), (p2, tips_pts[1])):
+            local = (cloud.points - pad.centre) @ pad.frame
+            keep = np.all(np.abs(local) <= on1.tip.half_extents, axis=1) & (
+                (cloud.normals @ pad.frame[:, 2]) < 0)
+            r += difference(tp, local[keep]) if keep.sum() >= 3 else float("nan")
+        resid.append(r)
+    fa = np.asarray(forces)
+    return Robustness(success=float(np.mean(fa >= pull)), mean_force=float(fa.mean()),
+                      p5_force=float(np.percentile(fa, 5)), samples=int(samples), seed=seed,
+                      pull=float(pull), forces=fa, residuals=np.asarray(resid))
+
+
+def grasp_from_arrays(c1: ArrayLike, c2: ArrayLike, n1: ArrayLike, n2: ArrayLike,
+                      pointing: ArrayLike, swapped: bool = False) -> GraspSpec:
+    """A grasp given directly (tests, user scripts)."""
+    v = [np.asarray(x, dtype=np.float64) for x in (c1, c2, n1, n2, pointing)]
+    return as_grasp(GraspSpec(c1=v[0], c2=v[1], n1=v[2], n2=v[3], pointing=v[4],
+                              swapped=swapped))
