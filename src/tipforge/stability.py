@@ -392,6 +392,14 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     gen = np.random.default_rng(rng)
     cloud = sample_surface(mesh, params.density, gen)
     centre = 0.5 * (g.c1 + g.c2)
+    # Only the surface near the contacts matters: keep the points any perturbed pad can see
+    # (pad reach + pull + raster reach + 5 σ of translation and the rotation's lever arm).
+    reach = (float(np.linalg.norm(tip_a.tip.half_extents)) + params.max_displacement
+             + params.raster_reach + 0.005 + float(np.linalg.norm(g.c1 - centre)) * 0.2)
+    near = np.zeros(len(cloud), dtype=bool)
+    for c in (g.c1, g.c2):
+        near |= np.linalg.norm(cloud.points - c, axis=1) <= reach
+    cloud = PointCloud(points=cloud.points[near], normals=cloud.normals[near])
     forces, resid = [], []
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
     tips_pts = [bezier.discretise(t.control, (48, 48)) for t in (on1, on2)]
