@@ -384,13 +384,16 @@ def _stability(page: _Page, run_dir: Path) -> None:
     page.write_svg("break_force", svg.grouped_bars(
         objects, {p: [None if pd.isna(v) else float(v) for v in force[p]] for p in pairs},
         "Fig 13: break force (min over ±X, ±Z)", "N", hline=30.0))
-    success = rob.pivot_table(index="object", columns="pair", values="success")
-    fig = go.Figure([go.Bar(x=list(success.index), y=success[p], name=p)
-                     for p in success.columns])
-    fig.update_layout(barmode="group", title="Robustness: probability of holding the stated "
-                      "pull under positioning and friction errors", yaxis_title="probability",
-                      height=380)
-    page.figure(fig, "robustness", rob)
+    p5 = rob.pivot_table(index="object", columns="pair", values="p5_force")
+    fig = go.Figure([go.Bar(x=list(p5.index), y=p5[p], name=p) for p in p5.columns])
+    pull = float(rob.pull.iloc[0])
+    fig.add_hline(y=pull, line_dash="dot", line_color="black",
+                  annotation_text=f"stated pull {pull:g} N")
+    fig.update_layout(barmode="group", title="Robustness: 5th-percentile break force under "
+                      "positioning and friction errors (same errors for every pair)",
+                      yaxis_title="N", height=380)
+    page.figure(fig, "robustness", rob, "The probability of still resisting the stated pull "
+                "is the success column of the numbers.")
     lines = stages.stability_summary(run_dir)
     page.parts.append("<ul>" + "".join(f"<li>{escape(x)}</li>" for x in lines) + "</ul>")
 

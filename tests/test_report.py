@@ -113,6 +113,10 @@ def test_report_in_a_real_browser(run_dir, tmp_path):
         OUTPUT.mkdir(exist_ok=True)
         page.screenshot(path=str(OUTPUT / "report-full.png"), full_page=True)
         page.screenshot(path=str(OUTPUT / "report.png"))
+        page.locator("#stability").scroll_into_view_if_needed()
+        page.evaluate("document.getElementById('stability').scrollIntoView()")
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(OUTPUT / "report-stability.png"))
         browser.close()
     assert errors == []
     assert [u for u in requests if not u.startswith(("file://", "data:", "blob:"))] == []
