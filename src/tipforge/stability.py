@@ -52,7 +52,7 @@ from scipy.spatial import cKDTree
 from tipforge import bezier
 from tipforge.checks import FloatArray, check_vector
 from tipforge.errors import TipforgeError
-from tipforge.fingertip import Design
+from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.frames import contact_frame, random_rotation, rotation_about
 from tipforge.sampling import PointCloud, check_mesh, sample_surface
 
@@ -402,14 +402,19 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     cloud = PointCloud(points=cloud.points[near], normals=cloud.normals[near])
     forces, resid = [], []
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
-    tips_pts = [bezier.discretise(t.control, (48, 48)) for t in (on1, on2)]
+    tips_pts = [bezier.discretise(t.control, DEFAULT_RESOLUTION) for t in (on1, on2)]
     for rot, shift, mu in perturbations(samples, gen):
         moved = GraspSpec(c1=rot @ (g.c1 - centre) + centre + shift,
                           c2=rot @ (g.c2 - centre) + centre + shift, n1=rot @ g.n1,
                           n2=rot @ g.n2, pointing=rot @ g.pointing, swapped=g.swapped)
         try:
             p1, p2 = _pads(cloud, moved, tip_a, tip_b, params, None)
-            dirs = np.stack([p1.frame[:, 0], -p1.frame[:, 0], p1.frame[:, 2], -p1.frame[:, 2]])
+        except TipforgeError:  # e.g. the pointing turned parallel to a normal
+            forces.append(0.0)
+            resid.append(float("nan"))
+            continue
+        dirs = np.stack([p1.frame[:, 0], -p1.frame[:, 0], p1.frame[:, 2], -p1.frame[:, 2]])
+        try:
             f, _ = _break_forces(p1, p2, params, mu, dirs)
             forces.append(float(f.min()))
         except StabilityError:

@@ -233,7 +233,10 @@ def score_grasp(mesh: Any, result: Any, tip_a: Design, tip_b: Design, obj: str, 
     r = robustness(mesh, result, tip_a, tip_b, sp, samples=params.robustness_samples,
                    rng=rseed)
     rob = [{"object": obj, "pair": pair, "success": r.success, "mean_force": r.mean_force,
-            "p5_force": r.p5_force, "pull": r.pull, "samples": r.samples, "seed": rseed}]
+            "p5_force": r.p5_force, "pull": r.pull,
+            "residual_rms_mm": (float(np.sqrt(np.nanmean(r.residuals) / 2) * 1e3)
+                                if np.any(np.isfinite(r.residuals)) else None),
+            "samples": r.samples, "seed": rseed}]
     return stab, rob
 
 

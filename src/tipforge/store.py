@@ -159,11 +159,13 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("mean_force", pa.float64(), False),
         ("p5_force", pa.float64(), False),
         ("pull", pa.float64(), False),
+        ("residual_rms_mm", pa.float64(), True),
         ("samples", pa.int32(), False),
         ("seed", pa.int64(), False),
         doc="Monte Carlo over positioning error and friction: probability of resisting the "
             "stated pull in every paper direction, mean and 5th percentile of the minimum "
-            "break force (N); the same seed per object for every pair (paired).",
+            "break force (N), mean RMS height error √(γ/2) of the perturbed contacts (mm); the "
+            "same seed per object for every pair (paired).",
     ),
     "plan_points": _schema(
         ("object", pa.string(), False),
