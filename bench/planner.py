@@ -63,8 +63,8 @@ def main() -> None:
                       "min_ratio": round(min(r["ratio"] for r in rows), 2),
                       "all_costs_equal": all(r["equal"] for r in rows),
                       "max_iter16_s": round(max(r["iter16_s"] for r in rows), 2),
-                      "rows": [{k: (round(v, 4) if isinstance(v, float) else v)
-                                for k, v in r.items()} for r in rows]}))
+                      "rows": [{k: (round(v, 4) if isinstance(v, float) and k.endswith("_s")
+                                    else v) for k, v in r.items()} for r in rows]}))
 
 
 if __name__ == "__main__":

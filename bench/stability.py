@@ -2,9 +2,11 @@
 same model, in the same run, on one (object, pair) of a 16 k-face mesh.
 
 The loop version computes every element's penetration, pressure and friction with scalar
-Python arithmetic (bilinear look-ups included); it is run on the six-direction pull and on the
-first few robustness samples, the vectorised one on the same work (to check equal forces and take
-the ratio) and then on the whole evaluation: the six-direction pull plus 200 robustness samples.
+Python arithmetic (bilinear look-ups included) and finds the gripper's opening by bisection
+where the vectorised model solves its piecewise-linear equation exactly. It runs on the
+six-direction pull and the first few robustness samples, the vectorised one on the same work
+(to check equal forces and take the ratio) and then on the whole evaluation: the six-direction
+pull plus 200 robustness samples.
 Final line: one JSON object with the figures.
 """
 
@@ -25,7 +27,6 @@ from tipforge.fingertip import design, flat
 from tipforge.planner import PlannerParams, plan
 from tipforge.sampling import sample_surface
 from tipforge.stability import (
-    OPENING_ITERATIONS,
     StabilityParams,
     _break_forces,
     _pads,
@@ -38,6 +39,9 @@ from tipforge.training import catalog_areas
 
 MESH = Path(__file__).resolve().parents[2] / "shared" / "meshes" / "ycb" / "056_tennis_ball.ply"
 LOOP_SAMPLES = 3
+#: The loop version finds the gripper's opening by bisection (50 halvings of a 26 mm bracket:
+#: far below float rounding of the forces); the vectorised model solves it exactly.
+OPENING_ITERATIONS = 50
 
 
 def height(pad, x: float, y: float) -> float:

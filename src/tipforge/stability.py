@@ -63,9 +63,6 @@ PAPER_DIRECTIONS = ("+X", "-X", "+Z", "-Z")
 CLOSING_ITERATIONS = 40
 #: Stiffness factor beyond full compression of the layer (the rigid core).
 CORE_STIFFNESS_FACTOR = 100.0
-#: Bisection budget for the gripper's opening at each pull step (halves a ~26 mm bracket:
-#: 18 iterations reach 0.1 µm, far below the pads' sub-millimetre penetrations).
-OPENING_ITERATIONS = 18
 
 
 def shore_a_to_modulus(shore_a: float) -> float:
@@ -312,6 +309,38 @@ def _pads(mesh_or_cloud: trimesh.Trimesh | PointCloud, g: GraspSpec, tip_a: Desi
     return _Pad(on1, f1, g.c1, cloud, params), _Pad(on2, f2, g.c2, cloud, params)
 
 
+def _opening(pads: tuple[tuple[_Pad, FloatArray, float], ...], force: float,
+             floor: float) -> FloatArray:
+    """The common retraction r (..., one per pull step) at which the pads' mean axial force is
+    ``force``, solved exactly: each element pushes ``w (gap + a - r)`` while in contact, plus
+    the core's extra ``(CORE - 1) w (gap + a - s - r)`` past full compression, so the mean axial
+    force is a piecewise-linear, decreasing function of r with a breakpoint per element and
+    layer. Sorting the breakpoints gives the root without iterating. Where even ``floor``
+    (the fingers closed a further pad thickness) cannot reach the force, r is ``floor``."""
+    knots, weights = [], []
+    for pad, gap, advance in pads:
+        w = pad.k * pad.area * pad.normal[:, 2] / len(pads)
+        t = gap + advance
+        ok = np.isfinite(t)
+        knots += [np.where(ok, t, -np.inf), np.where(ok, t - pad.s, -np.inf)]
+        weights += [np.where(ok, w, 0.0), np.where(ok, (CORE_STIFFNESS_FACTOR - 1) * w, 0.0)]
+    t_all = np.concatenate(knots, axis=-1)
+    w_all = np.concatenate(weights, axis=-1) * np.ones_like(t_all)
+    order = np.argsort(-t_all, axis=-1)
+    t_sorted = np.take_along_axis(t_all, order, axis=-1)
+    w_sorted = np.take_along_axis(w_all, order, axis=-1)
+    cw = np.cumsum(w_sorted, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):  # empty elements: weight 0, knot -inf
+        cwt = np.cumsum(np.where(w_sorted > 0, w_sorted * t_sorted, 0.0), axis=-1)
+        root = (cwt - force) / cw                    # r if the first j+1 knots are active
+    lower = np.concatenate([t_sorted[..., 1:], np.full((*t_sorted.shape[:-1], 1), -np.inf)],
+                           axis=-1)
+    valid = (cw > 0) & (root <= t_sorted) & (root >= lower)
+    j = np.argmax(valid, axis=-1)
+    r = np.take_along_axis(root, j[..., None], axis=-1)[..., 0]
+    return np.where(np.any(valid, axis=-1), np.maximum(r, floor), floor)
+
+
 def _break_forces(p1: _Pad, p2: _Pad, params: StabilityParams, mu: float,
                   directions: FloatArray) -> tuple[FloatArray, tuple[float, float]]:
     a1 = p1.close(params.grip_force)
@@ -319,23 +348,10 @@ def _break_forces(p1: _Pad, p2: _Pad, params: StabilityParams, mu: float,
     lam = np.linspace(0.0, params.max_displacement, int(params.steps) + 1)[1:]
     shifts = lam[None, :, None] * directions[:, None, :]      # (D, S, 3) world
     g1, g2 = p1.gap(shifts @ p1.frame), p2.gap(shifts @ p2.frame)
-
-    def axial(pad: _Pad, gap: FloatArray, advance: FloatArray) -> FloatArray:
-        p = pad.pressure(_penetration(gap, advance)) * pad.area
-        return np.asarray(np.sum(p * pad.normal[:, 2], axis=-1))
-
     # The gripper holds its grip force: at every step both fingers retract by the same r
     # (a symmetric parallel gripper) until their mean axial force is F again. A ridge that
     # climbs a pad's flank pushes the fingers apart instead of meeting an ever stiffer wall.
-    lo = np.full(shifts.shape[:2], -p1.s)
-    hi = np.full(shifts.shape[:2], params.max_displacement + 2 * p1.s)
-    for _ in range(OPENING_ITERATIONS):
-        mid = 0.5 * (lo + hi)
-        squeeze = 0.5 * (axial(p1, g1, a1 - mid) + axial(p2, g2, a2 - mid))
-        low = squeeze < params.grip_force
-        hi = np.where(low, mid, hi)
-        lo = np.where(low, lo, mid)
-    r = hi
+    r = _opening(((p1, g1, a1), (p2, g2, a2)), params.grip_force, -p1.s)
     total = (_resistance(p1, _penetration(g1, a1 - r), shifts, mu)
              + _resistance(p2, _penetration(g2, a2 - r), shifts, mu))
     resist = -np.einsum("dsk,dk->ds", total, directions)
