@@ -188,7 +188,8 @@ class _Pad:
     """One fingertip in its contact frame: element positions, normals, the object's raster."""
 
     def __init__(self, design: Design, frame: FloatArray, centre: FloatArray,
-                 cloud: PointCloud, params: StabilityParams) -> None:
+                 cloud: PointCloud, params: StabilityParams,
+                 directions: FloatArray | None = None) -> None:
         n = int(params.elements)
         u = (np.arange(n) + 0.5) / n
         grid_u, grid_v = np.meshgrid(u, u, indexing="ij")
@@ -210,8 +211,12 @@ class _Pad:
         # object raster in the pad frame, wide enough for the pull
         local = (cloud.points - centre) @ frame
         facing = (cloud.normals @ frame[:, 2]) < 0
-        margin = params.max_displacement + params.raster_reach
-        hw, hl = design.tip.width / 2 + margin, design.tip.length / 2 + margin
+        # the raster covers the pad plus how far the object can move under it in x and y for
+        # the pull directions asked for (all of them when none are given)
+        reach = np.ones(3) if directions is None else np.max(np.abs(directions @ frame), axis=0)
+        mx, my, mz = reach * params.max_displacement + params.raster_reach
+        margin = mz
+        hw, hl = design.tip.width / 2 + mx, design.tip.length / 2 + my
         near = facing & (np.abs(local[:, 0]) <= hw) & (np.abs(local[:, 1]) <= hl) & (
             np.abs(local[:, 2]) <= design.tip.depth + margin)
         pts = local[near]
@@ -297,7 +302,9 @@ def _resistance(pad: _Pad, delta: FloatArray, shifts: FloatArray, mu: float) -> 
 
 
 def _pads(mesh_or_cloud: trimesh.Trimesh | PointCloud, g: GraspSpec, tip_a: Design,
-          tip_b: Design, params: StabilityParams, rng: Any) -> tuple[_Pad, _Pad]:
+          tip_b: Design, params: StabilityParams, rng: Any,
+          paper_only: bool = False) -> tuple[_Pad, _Pad]:
+    """Both pads of a grasp; ``paper_only`` sizes their rasters for the ±X^F, ±Z^F pulls."""
     if isinstance(mesh_or_cloud, PointCloud):
         cloud = mesh_or_cloud
     else:
@@ -306,7 +313,8 @@ def _pads(mesh_or_cloud: trimesh.Trimesh | PointCloud, g: GraspSpec, tip_a: Desi
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
     f1 = contact_frame(g.n1, g.pointing)
     f2 = contact_frame(g.n2, g.pointing)
-    return _Pad(on1, f1, g.c1, cloud, params), _Pad(on2, f2, g.c2, cloud, params)
+    dirs = np.stack([f1[:, 0], f1[:, 2]]) if paper_only else None
+    return (_Pad(on1, f1, g.c1, cloud, params, dirs), _Pad(on2, f2, g.c2, cloud, params, dirs))
 
 
 def _opening(pads: tuple[tuple[_Pad, FloatArray, float], ...], force: float,
@@ -419,12 +427,23 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     forces, resid = [], []
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
     tips_pts = [bezier.discretise(t.control, DEFAULT_RESOLUTION) for t in (on1, on2)]
+    trees = [cKDTree(t) for t in tips_pts]
+
+    def gamma(k: int, area: FloatArray) -> float:
+        # eq. 3 with the tip's prebuilt tree (the area is the smaller set: the source)
+        if len(area) < 3:
+            return float("nan")
+        if len(area) >= len(tips_pts[k]):
+            return difference(tips_pts[k], area)
+        _, nn = trees[k].query(area)
+        return float(np.mean((area[:, 2] - tips_pts[k][nn, 2]) ** 2))
+
     for rot, shift, mu in perturbations(samples, gen):
         moved = GraspSpec(c1=rot @ (g.c1 - centre) + centre + shift,
                           c2=rot @ (g.c2 - centre) + centre + shift, n1=rot @ g.n1,
                           n2=rot @ g.n2, pointing=rot @ g.pointing, swapped=g.swapped)
         try:
-            p1, p2 = _pads(cloud, moved, tip_a, tip_b, params, None)
+            p1, p2 = _pads(cloud, moved, tip_a, tip_b, params, None, paper_only=True)
         except TipforgeError:  # e.g. the pointing turned parallel to a normal
             forces.append(0.0)
             resid.append(float("nan"))
@@ -436,11 +455,11 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
         except StabilityError:
             forces.append(0.0)  # a pad that cannot close on the object holds nothing
         r = 0.0
-        for pad, tp in ((p1, tips_pts[0]), (p2, tips_pts[1])):
+        for k, pad in enumerate((p1, p2)):
             local = (cloud.points - pad.centre) @ pad.frame
             keep = np.all(np.abs(local) <= on1.tip.half_extents, axis=1) & (
                 (cloud.normals @ pad.frame[:, 2]) < 0)
-            r += difference(tp, local[keep]) if keep.sum() >= 3 else float("nan")
+            r += gamma(k, local[keep])
         resid.append(r)
     fa = np.asarray(forces)
     return Robustness(success=float(np.mean(fa >= pull)), mean_force=float(fa.mean()),
