@@ -154,7 +154,10 @@ class GraspPlan:
     is on c2 and tip b on c1. ``gamma_a``/``gamma_b`` are each tip's γ at its contact. ``levels``
     holds per level the lines cast, lines feasible by eq. 11, candidates evaluated (feasible
     lines × t) and candidates with enough points; ``searched`` the contacts of each level's
-    feasible lines (for a Fig 5-style picture); ``top`` the best distinct grasps.
+    feasible lines (for a Fig 5-style picture); ``top`` the best distinct grasps among the
+    candidates evaluated in full (the fast method skips candidates that provably cannot beat
+    the best, so beyond ``best`` its ``top`` may list fewer or other runners-up than the
+    reference's).
     """
 
     feasible: bool
