@@ -315,11 +315,12 @@ def _level_reference(obj: _Object, centre: FloatArray, lines: dict, ts: FloatArr
     return out
 
 
-def _partial_sums(tip: _Tip, areas: list[FloatArray], stride: int) -> FloatArray:
-    """Σ of the squared z-differences over every ``stride``-th point of each area (one KD-tree
-    query for all areas): divided by the area's size, a lower bound of its γ, since every term
-    of eq. 3's mean is ≥ 0."""
-    subsets = [a[::stride] for a in areas]
+def _partial_sums(tip: _Tip, areas: list[FloatArray], stride: int,
+                  offset: int = 0) -> FloatArray:
+    """Σ of the squared z-differences over the points ``offset::stride`` of each area (one
+    KD-tree query for all areas): divided by the area's size, a lower bound of its γ, since
+    every term of eq. 3's mean is ≥ 0."""
+    subsets = [a[offset::stride] for a in areas]
     sizes = np.array([len(a) for a in subsets])
     stacked = np.concatenate(subsets)
     _, nn = tip.tree.query(stacked, workers=-1)
@@ -346,10 +347,12 @@ def _gamma_batch(tip: _Tip, areas: list[FloatArray]) -> FloatArray:
     return out
 
 
-#: Every 8th point of each candidate area gives the lower bound that prunes candidates before
-#: their full γ is computed; measured on the benchmark meshes, 8 leaves ~5 % of candidates to
-#: evaluate fully.
+#: Candidate areas are scored in BOUND_STRIDE interleaved point subsets; after each subset, the
+#: partial sums bound γ from below and candidates that cannot beat the best are dropped before
+#: the rest of their points are queried. The FIRST_BATCH most promising candidates are
+#: evaluated in full first so that there is a best to beat.
 BOUND_STRIDE = 8
+FIRST_BATCH = 32
 
 
 def _level_fast(obj: _Object, centre: FloatArray, lines: dict, ts: FloatArray,
@@ -401,32 +404,64 @@ def _level_fast(obj: _Object, centre: FloatArray, lines: dict, ts: FloatArray,
     n1 = np.array([len(a) for a in areas1], dtype=np.float64)
     n2 = np.array([len(a) for a in areas2], dtype=np.float64)
     same = np.array_equal(obj.tips[0].points, obj.tips[1].points)
-    la1 = _partial_sums(obj.tips[0], areas1, BOUND_STRIDE) / n1
-    la2 = _partial_sums(obj.tips[0], areas2, BOUND_STRIDE) / n2
-    lb1 = la1 if same else _partial_sums(obj.tips[1], areas1, BOUND_STRIDE) / n1
-    lb2 = la2 if same else _partial_sums(obj.tips[1], areas2, BOUND_STRIDE) / n2
-    lower = np.minimum(la1 + lb2, la2 + lb1) * (1.0 - 1e-12)  # rounding slack
+    # Partial sums of eq. 3's squared z-differences per (tip, area) over the point subsets
+    # offset::BOUND_STRIDE seen so far; every term is ≥ 0, so sum/n bounds γ from below.
+    sums = {key: np.zeros(len(cand)) for key in ("a1", "a2", "b1", "b2")}
+    areas = {"1": areas1, "2": areas2}
+    tips = {"a": obj.tips[0], "b": obj.tips[1]}
+
+    def add_chunk(idx: np.ndarray, offset: int) -> None:
+        for key in ("a1", "a2") if same else ("a1", "a2", "b1", "b2"):
+            sub = [areas[key[1]][i] for i in idx]
+            sums[key][idx] += _partial_sums(tips[key[0]], sub, BOUND_STRIDE, offset)
+        if same:
+            sums["b1"][idx], sums["b2"][idx] = sums["a1"][idx], sums["a2"][idx]
+
+    def lower(idx: np.ndarray) -> FloatArray:
+        return np.minimum(sums["a1"][idx] / n1[idx] + sums["b2"][idx] / n2[idx],
+                          sums["a2"][idx] / n2[idx] + sums["b1"][idx] / n1[idx]
+                          ) * (1.0 - 1e-12)  # rounding slack
+
     best = float(bound)
     done: list[tuple[int, Grasp]] = []
-    order = np.argsort(lower, kind="stable")  # most promising first: the bound tightens fast
-    start, batch = 0, 32
-    while start < len(order) and lower[order[start]] <= best:
-        # the next candidates whose bound does not exclude them, evaluated in one batched query
-        chunk = order[start:start + batch]
-        chunk = chunk[lower[chunk] <= best]
-        start += batch
-        batch *= 2
-        a1 = [areas1[i] for i in chunk]
-        a2 = [areas2[i] for i in chunk]
+    evaluated = np.zeros(len(cand), dtype=bool)
+
+    def evaluate(idx: np.ndarray) -> None:
+        nonlocal best
+        a1 = [areas1[i] for i in idx]
+        a2 = [areas2[i] for i in idx]
         ga1, ga2 = _gamma_batch(obj.tips[0], a1), _gamma_batch(obj.tips[0], a2)
         gb1 = ga1 if same else _gamma_batch(obj.tips[1], a1)
         gb2 = ga2 if same else _gamma_batch(obj.tips[1], a2)
-        for j, i in enumerate(chunk):
+        for j, i in enumerate(idx):
             k, q, pointing = cand[i]
             g = _grasp(obj, lines, k, float(ts[q]), pointing, ga1[j] + gb2[j], ga2[j] + gb1[j],
                        (ga1[j], gb2[j], ga2[j], gb1[j]), centre)
             done.append((int(i), g))
             best = min(best, g.cost)
+        evaluated[idx] = True
+
+    everyone = np.arange(len(cand))
+    add_chunk(everyone, 0)
+    # the most promising candidates in full first, so the bound has something to beat
+    first = np.argsort(lower(everyone), kind="stable")[:FIRST_BATCH]
+    evaluate(first[lower(first) <= best])
+    for offset in range(1, BOUND_STRIDE):
+        alive = everyone[~evaluated]
+        alive = alive[lower(alive) <= best]
+        if len(alive) == 0:
+            break
+        add_chunk(alive, offset)
+    alive = everyone[~evaluated]
+    alive = alive[np.argsort(lower(alive), kind="stable")]
+    start, batch = 0, FIRST_BATCH
+    while start < len(alive):
+        chunk = alive[start:start + batch]
+        chunk = chunk[lower(chunk) <= best]  # full γ only where the bound still allows it
+        start += batch
+        batch *= 2
+        if len(chunk):
+            evaluate(chunk)
     counts["pruned"] = counts.get("pruned", 0) + len(cand) - len(done)
     return [g for _, g in sorted(done, key=lambda x: x[0])]
 
