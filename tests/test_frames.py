@@ -69,3 +69,14 @@ def test_extracted_area_invariant_to_rigid_motion(rng):
                              r @ t, tip)
         assert np.array_equal(moved.indices, base.indices)
         assert np.allclose(moved.points, base.points, atol=1e-9)
+
+
+def test_to_frame_and_back(rng):
+    from tipforge.frames import from_frame, to_frame
+
+    pts = rng.normal(size=(20, 3))
+    r, c = contact_frame(rng.normal(size=3), rng.normal(size=3)), rng.normal(size=3)
+    local = to_frame(pts, c, r)
+    assert np.allclose(from_frame(local, c, r), pts, atol=1e-12)
+    assert np.allclose(np.linalg.norm(local - local[0], axis=1),
+                       np.linalg.norm(pts - pts[0], axis=1))
