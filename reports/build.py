@@ -477,6 +477,15 @@ def _headline(run: Path) -> dict[str, Any] | None:
         common = designed.index.intersection(flat_cost.index)
         row["designed beats flat (residual)"] = (
             f"{int((designed[common] < flat_cost[common]).sum())}/{len(common)}")
+    stab = _table_or_none(run, "stability")
+    if stab is not None and not stab.empty:
+        paper = stab[stab.direction.isin(["+X", "-X", "+Z", "-Z"])]
+        force = paper.groupby(["object", "pair"]).break_force.min().unstack()
+        if "flat-flat" in force.columns and len(force.columns) > 1:
+            best = force.drop(columns="flat-flat").max(axis=1)
+            both = force["flat-flat"].notna() & best.notna()
+            row["designed beats flat (break force)"] = (
+                f"{int((best[both] > force['flat-flat'][both]).sum())}/{int(both.sum())}")
     return row
 
 
