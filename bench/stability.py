@@ -137,7 +137,7 @@ def main() -> None:
         return np.concatenate(forces)
 
     t0 = time.perf_counter()
-    vec = workload(lambda *a: _break_forces(*a)[0])
+    vec = workload(_break_forces)
     t_vec = time.perf_counter() - t0
     t0 = time.perf_counter()
     loop = workload(loop_break_forces)

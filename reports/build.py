@@ -370,8 +370,7 @@ def _stability(page: _Page, run_dir: Path) -> None:
     if stab.empty:
         page.missing("No feasible grasp in this run, so nothing was pull-tested.")
         return
-    paper = stab[stab.direction.isin(["+X", "-X", "+Z", "-Z"])]
-    force = paper.groupby(["object", "pair"]).break_force.min().unstack()
+    force = stages.paper_break_force(stab)
     objects, pairs = list(force.index), list(force.columns)
     fig = go.Figure([go.Bar(x=objects, y=force[p], name=p) for p in pairs])
     fig.add_hline(y=30.0, line_dash="dash", line_color="black",
@@ -479,8 +478,7 @@ def _headline(run: Path) -> dict[str, Any] | None:
             f"{int((designed[common] < flat_cost[common]).sum())}/{len(common)}")
     stab = _table_or_none(run, "stability")
     if stab is not None and not stab.empty:
-        paper = stab[stab.direction.isin(["+X", "-X", "+Z", "-Z"])]
-        force = paper.groupby(["object", "pair"]).break_force.min().unstack()
+        force = stages.paper_break_force(stab)
         if "flat-flat" in force.columns and len(force.columns) > 1:
             best = force.drop(columns="flat-flat").max(axis=1)
             both = force["flat-flat"].notna() & best.notna()

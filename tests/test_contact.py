@@ -146,3 +146,17 @@ def test_extract_area_mismatched_normals():
     with pytest.raises(GeometryError, match="same shape"):
         extract_area(np.zeros((5, 3)), np.zeros((4, 3)), [0, 0, 0], [0, 0, 1], [1, 0, 0],
                      TipShape())
+
+
+def test_difference_target_equals_difference(rng):
+    from tipforge.contact import DifferenceTarget
+
+    target = rng.normal(size=(300, 3))
+    areas = [rng.normal(size=(n, 3)) for n in (40, 120, 300, 450)]  # smaller, equal, larger
+    t = DifferenceTarget(target)
+    assert np.array_equal(t.gammas(areas), [difference(target, a) for a in areas])
+    full = t.partial_sums(areas[:2], 1) / np.array([40, 120])
+    assert np.allclose(full, t.gammas(areas[:2]), rtol=1e-12)
+    part = sum(t.partial_sums(areas[:2], 4, k) for k in range(4)) / np.array([40, 120])
+    assert np.allclose(part, full, rtol=1e-12)
+    assert np.all(t.partial_sums(areas[:2], 4) / np.array([40, 120]) <= full)

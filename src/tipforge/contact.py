@@ -9,6 +9,7 @@ the mean squared z-difference between each point of the smaller set and its near
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -238,3 +239,59 @@ def difference_matrix(areas: Sequence[ContactArea | ArrayLike]) -> FloatArray:
     out[iu, ju] = g
     out[ju, iu] = g
     return out
+
+
+class DifferenceTarget:
+    """A fixed point set to compare many contact areas with, e.g. a fingertip's discretised
+    surface: its KD-tree is built once.
+
+    Attributes
+    ----------
+    points : (m, 3) float
+    tree : scipy.spatial.cKDTree over ``points``
+    """
+
+    def __init__(self, points: ArrayLike, leafsize: int = 16) -> None:
+        self.points = check_points(points, "target points", allow_empty=False)
+        self.tree = cKDTree(self.points, leafsize=leafsize)
+
+    def gammas(self, areas: Sequence[FloatArray]) -> FloatArray:
+        """γ(target, C) for each area, exactly as :func:`difference` computes it: one batched
+        KD-tree query for every area that is the smaller set (the usual case, the area is then
+        the source), :func:`difference` for any area as large as the target.
+
+        Returns
+        -------
+        (len(areas),) float
+        """
+        out = np.empty(len(areas))
+        sizes = np.array([len(a) for a in areas], dtype=np.int64)
+        small = np.flatnonzero(sizes < len(self.points))
+        if len(small):
+            stacked = np.concatenate([areas[int(i)] for i in small])
+            _, nn = self.tree.query(stacked, workers=-1)
+            sq = (stacked[:, 2] - self.points[nn, 2]) ** 2
+            bounds = np.concatenate([[0], np.cumsum(sizes[small])])
+            # np.mean per area, as difference() does (same summation, same rounding)
+            out[small] = [np.mean(sq[a:b]) for a, b in itertools.pairwise(bounds)]
+        for i in np.flatnonzero(sizes >= len(self.points)):
+            out[i] = difference(self.points, areas[int(i)])
+        return out
+
+    def partial_sums(self, areas: Sequence[FloatArray], stride: int,
+                     offset: int = 0) -> FloatArray:
+        """Σ of the squared z-differences over the points ``offset::stride`` of each area (one
+        query for all): divided by the area's size, a lower bound of its γ while the area is
+        the source, since every term of eq. 3's mean is ≥ 0.
+
+        Returns
+        -------
+        (len(areas),) float
+        """
+        subsets = [a[offset::stride] for a in areas]
+        sizes = np.array([len(a) for a in subsets], dtype=np.int64)
+        stacked = np.concatenate(subsets)
+        _, nn = self.tree.query(stacked, workers=-1)
+        sq = (stacked[:, 2] - self.points[nn, 2]) ** 2
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        return np.asarray(np.add.reduceat(sq, starts))

@@ -28,7 +28,6 @@ for all candidates of a level in one call; it returns the same best grasp and co
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -40,7 +39,7 @@ from scipy.spatial import cKDTree
 
 from tipforge import bezier
 from tipforge.checks import FloatArray, check_points
-from tipforge.contact import TipShape, difference, extract_area
+from tipforge.contact import DifferenceTarget, TipShape, difference, extract_area
 from tipforge.defaults import MIN_AREA_POINTS, SAMPLING_DENSITY
 from tipforge.errors import ContactAreaError, GeometryError, TipforgeError
 from tipforge.fingertip import DEFAULT_RESOLUTION, Design
@@ -180,18 +179,12 @@ class GraspPlan:
 
 
 @dataclass
-class _Tip:
-    points: FloatArray
-    tree: cKDTree
-
-
-@dataclass
 class _Object:
     cloud: PointCloud
     tree: cKDTree
     scene: RayScene
     tip: TipShape
-    tips: tuple[_Tip, _Tip]
+    tips: tuple[DifferenceTarget, DifferenceTarget]
     params: PlannerParams
     frame: FloatArray
     candidates: list[Grasp] = field(default_factory=list)
@@ -217,7 +210,7 @@ def _prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: Planne
     if r.shape != (3, 3) or not np.allclose(r.T @ r, np.eye(3), atol=1e-9):
         raise PlannerError(f"Expected the search frame to be a rotation matrix, got {r.tolist()}")
     # leafsize 32: measured 1.4x faster than the default 16 for points off the surface
-    tips = tuple(_Tip(points=p, tree=cKDTree(p, leafsize=32)) for p in (
+    tips = tuple(DifferenceTarget(p, leafsize=32) for p in (
         bezier.discretise(d.control, params.resolution) for d in (a, b)))
     return _Object(cloud=cloud, tree=cKDTree(cloud.points), scene=RayScene(mesh), tip=a.tip,
                    tips=(tips[0], tips[1]), params=params, frame=r)
@@ -315,38 +308,6 @@ def _level_reference(obj: _Object, centre: FloatArray, lines: dict, ts: FloatArr
     return out
 
 
-def _partial_sums(tip: _Tip, areas: list[FloatArray], stride: int,
-                  offset: int = 0) -> FloatArray:
-    """Σ of the squared z-differences over the points ``offset::stride`` of each area (one
-    KD-tree query for all areas): divided by the area's size, a lower bound of its γ, since
-    every term of eq. 3's mean is ≥ 0."""
-    subsets = [a[offset::stride] for a in areas]
-    sizes = np.array([len(a) for a in subsets])
-    stacked = np.concatenate(subsets)
-    _, nn = tip.tree.query(stacked, workers=-1)
-    sq = (stacked[:, 2] - tip.points[nn, 2]) ** 2
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    return np.add.reduceat(sq, starts)
-
-
-def _gamma_batch(tip: _Tip, areas: list[FloatArray]) -> FloatArray:
-    """γ(τ, C) for many areas against one tip, each exactly as :func:`difference` computes it
-    (the area is the source when it is the smaller set): one KD-tree query for all of them."""
-    out = np.empty(len(areas))
-    sizes = np.array([len(a) for a in areas])
-    small = np.flatnonzero(sizes < len(tip.points))
-    if len(small):
-        stacked = np.concatenate([areas[i] for i in small])
-        _, nn = tip.tree.query(stacked, workers=-1)
-        sq = (stacked[:, 2] - tip.points[nn, 2]) ** 2
-        bounds = np.concatenate([[0], np.cumsum(sizes[small])])
-        # np.mean per area, as difference() does (same summation, same rounding)
-        out[small] = [np.mean(sq[a:b]) for a, b in itertools.pairwise(bounds)]
-    for i in np.flatnonzero(sizes >= len(tip.points)):
-        out[i] = difference(tip.points, areas[i])
-    return out
-
-
 #: Candidate areas are scored in BOUND_STRIDE interleaved point subsets; after each subset, the
 #: partial sums bound γ from below and candidates that cannot beat the best are dropped before
 #: the rest of their points are queried. The FIRST_BATCH most promising candidates are
@@ -413,7 +374,7 @@ def _level_fast(obj: _Object, centre: FloatArray, lines: dict, ts: FloatArray,
     def add_chunk(idx: np.ndarray, offset: int) -> None:
         for key in ("a1", "a2") if same else ("a1", "a2", "b1", "b2"):
             sub = [areas[key[1]][i] for i in idx]
-            sums[key][idx] += _partial_sums(tips[key[0]], sub, BOUND_STRIDE, offset)
+            sums[key][idx] += tips[key[0]].partial_sums(sub, BOUND_STRIDE, offset)
         if same:
             sums["b1"][idx], sums["b2"][idx] = sums["a1"][idx], sums["a2"][idx]
 
@@ -430,9 +391,9 @@ def _level_fast(obj: _Object, centre: FloatArray, lines: dict, ts: FloatArray,
         nonlocal best
         a1 = [areas1[i] for i in idx]
         a2 = [areas2[i] for i in idx]
-        ga1, ga2 = _gamma_batch(obj.tips[0], a1), _gamma_batch(obj.tips[0], a2)
-        gb1 = ga1 if same else _gamma_batch(obj.tips[1], a1)
-        gb2 = ga2 if same else _gamma_batch(obj.tips[1], a2)
+        ga1, ga2 = obj.tips[0].gammas(a1), obj.tips[0].gammas(a2)
+        gb1 = ga1 if same else obj.tips[1].gammas(a1)
+        gb2 = ga2 if same else obj.tips[1].gammas(a2)
         for j, i in enumerate(idx):
             k, q, pointing = cand[i]
             g = _grasp(obj, lines, k, float(ts[q]), pointing, ga1[j] + gb2[j], ga2[j] + gb1[j],

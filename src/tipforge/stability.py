@@ -51,6 +51,7 @@ from scipy.spatial import cKDTree
 
 from tipforge import bezier
 from tipforge.checks import FloatArray, check_vector
+from tipforge.contact import DifferenceTarget
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.frames import contact_frame, random_rotation, rotation_about
@@ -211,6 +212,7 @@ class _Pad:
         # object raster in the pad frame, wide enough for the pull
         local = (cloud.points - centre) @ frame
         facing = (cloud.normals @ frame[:, 2]) < 0
+        self.local_cloud, self.facing = local, facing  # the cloud as this pad sees it
         # the raster covers the pad plus how far the object can move under it in x and y for
         # the pull directions asked for (all of them when none are given)
         reach = np.ones(3) if directions is None else np.max(np.abs(directions @ frame), axis=0)
@@ -350,7 +352,7 @@ def _opening(pads: tuple[tuple[_Pad, FloatArray, float], ...], force: float,
 
 
 def _break_forces(p1: _Pad, p2: _Pad, params: StabilityParams, mu: float,
-                  directions: FloatArray) -> tuple[FloatArray, tuple[float, float]]:
+                  directions: FloatArray) -> FloatArray:
     a1 = p1.close(params.grip_force)
     a2 = p2.close(params.grip_force)
     lam = np.linspace(0.0, params.max_displacement, int(params.steps) + 1)[1:]
@@ -363,9 +365,13 @@ def _break_forces(p1: _Pad, p2: _Pad, params: StabilityParams, mu: float,
     total = (_resistance(p1, _penetration(g1, a1 - r), shifts, mu)
              + _resistance(p2, _penetration(g2, a2 - r), shifts, mu))
     resist = -np.einsum("dsk,dk->ds", total, directions)
-    area = tuple(float(np.count_nonzero(p.penetration(np.array([a]), np.zeros((1, 3)))[0])
-                       * p.area) for p, a in ((p1, a1), (p2, a2)))
-    return np.max(np.maximum(resist, 0.0), axis=1), (area[0], area[1])
+    return np.max(np.maximum(resist, 0.0), axis=1)
+
+
+def _contact_area(pad: _Pad, force: float) -> float:
+    """Area (m²) of the pad's elements in contact after closing to ``force``."""
+    delta = pad.penetration(np.array([pad.close(force)]), np.zeros((1, 3)))[0]
+    return float(np.count_nonzero(delta) * pad.area)
 
 
 def pull_test(mesh: trimesh.Trimesh | PointCloud, grasp: Any, tip_a: Design, tip_b: Design,
@@ -376,7 +382,8 @@ def pull_test(mesh: trimesh.Trimesh | PointCloud, grasp: Any, tip_a: Design, tip
     g = as_grasp(grasp)
     p1, p2 = _pads(mesh, g, tip_a, tip_b, params, np.random.default_rng(rng))
     dirs = np.concatenate([p1.frame.T, -p1.frame.T])[[0, 3, 1, 4, 2, 5]]  # +X -X +Y -Y +Z -Z
-    forces, area = _break_forces(p1, p2, params, params.mu, dirs)
+    forces = _break_forces(p1, p2, params, params.mu, dirs)
+    area = (_contact_area(p1, params.grip_force), _contact_area(p2, params.grip_force))
     out = {name: float(f) for name, f in zip(DIRECTIONS, forces, strict=True)}
     return PullTest(force=out, min_paper=min(out[d] for d in PAPER_DIRECTIONS),
                     min_all=min(out.values()), contact_area=area)
@@ -408,8 +415,6 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     probability that the perturbed grasp still resists ``pull`` newtons (default 5 N, about a
     0.5 kg payload) in every paper direction, the mean and 5th percentile of ``min_paper``, and
     each sample's residual γ of the perturbed contacts."""
-    from tipforge.contact import difference
-
     params = params or StabilityParams()
     g = as_grasp(grasp)
     seed = None if rng is None or isinstance(rng, np.random.Generator) else int(rng)
@@ -426,18 +431,8 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     cloud = PointCloud(points=cloud.points[near], normals=cloud.normals[near])
     forces, resid = [], []
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
-    tips_pts = [bezier.discretise(t.control, DEFAULT_RESOLUTION) for t in (on1, on2)]
-    trees = [cKDTree(t) for t in tips_pts]
-
-    def gamma(k: int, area: FloatArray) -> float:
-        # eq. 3 with the tip's prebuilt tree (the area is the smaller set: the source)
-        if len(area) < 3:
-            return float("nan")
-        if len(area) >= len(tips_pts[k]):
-            return difference(tips_pts[k], area)
-        _, nn = trees[k].query(area)
-        return float(np.mean((area[:, 2] - tips_pts[k][nn, 2]) ** 2))
-
+    targets = [DifferenceTarget(bezier.discretise(t.control, DEFAULT_RESOLUTION))
+               for t in (on1, on2)]
     for rot, shift, mu in perturbations(samples, gen):
         moved = GraspSpec(c1=rot @ (g.c1 - centre) + centre + shift,
                           c2=rot @ (g.c2 - centre) + centre + shift, n1=rot @ g.n1,
@@ -450,16 +445,14 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
             continue
         dirs = np.stack([p1.frame[:, 0], -p1.frame[:, 0], p1.frame[:, 2], -p1.frame[:, 2]])
         try:
-            f, _ = _break_forces(p1, p2, params, mu, dirs)
+            f = _break_forces(p1, p2, params, mu, dirs)
             forces.append(float(f.min()))
         except StabilityError:
             forces.append(0.0)  # a pad that cannot close on the object holds nothing
         r = 0.0
-        for k, pad in enumerate((p1, p2)):
-            local = (cloud.points - pad.centre) @ pad.frame
-            keep = np.all(np.abs(local) <= on1.tip.half_extents, axis=1) & (
-                (cloud.normals @ pad.frame[:, 2]) < 0)
-            r += gamma(k, local[keep])
+        for target, pad in zip(targets, (p1, p2), strict=True):
+            keep = pad.facing & np.all(np.abs(pad.local_cloud) <= on1.tip.half_extents, axis=1)
+            r += target.gammas([pad.local_cloud[keep]])[0] if keep.sum() >= 3 else float("nan")
         resid.append(r)
     fa = np.asarray(forces)
     return Robustness(success=float(np.mean(fa >= pull)), mean_force=float(fa.mean()),

@@ -27,7 +27,7 @@ from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, export_3mf, export_stl, flat, solid
 from tipforge.planner import PlannerParams, plan
 from tipforge.shapes import build_mesh
-from tipforge.stability import StabilityParams, pull_test, robustness
+from tipforge.stability import PAPER_DIRECTIONS, StabilityParams, pull_test, robustness
 from tipforge.training import catalog_areas, object_seed
 
 
@@ -292,6 +292,13 @@ def timed(timings: dict[str, float], name: str, fn: Callable[[], Any]) -> Any:
     return out
 
 
+def paper_break_force(stab: Any) -> Any:
+    """The paper's stability figure per (object, pair): the minimum break force over ±X^F,
+    ±Z^F, from a ``stability`` table as a DataFrame; objects as rows, pairs as columns."""
+    paper = stab[stab.direction.isin(PAPER_DIRECTIONS)]
+    return paper.groupby(["object", "pair"]).break_force.min().unstack()
+
+
 def stability_summary(run_dir: Path) -> list[str]:
     """The paper's comparison in words: on how many objects each designed pair beats the flat
     pair in break force (min over the paper's four directions) and in robustness."""
@@ -299,8 +306,7 @@ def stability_summary(run_dir: Path) -> list[str]:
     rob = store.read_table(run_dir, "robustness").to_pandas()
     if stab.empty:
         return ["stability: no feasible grasp to test"]
-    paper = stab[stab.direction.isin(["+X", "-X", "+Z", "-Z"])]
-    force = paper.groupby(["object", "pair"]).break_force.min().unstack()
+    force = paper_break_force(stab)
     success = rob.set_index(["object", "pair"]).success.unstack()
     lines = []
     for pair in [p for p in force.columns if p != "flat-flat"]:
