@@ -1,12 +1,18 @@
 """The ``tipforge`` command line.
 
-``import tipforge`` never loads Prefect: commands that run flows import them inside the command.
+``import tipforge`` never loads Prefect: commands that run flows import them inside the command,
+after :func:`_prefect_environment` has set Prefect's settings (offline, quiet console, database
+inside the project).
 """
 
 from __future__ import annotations
 
+import os
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -19,10 +25,113 @@ app = typer.Typer(no_args_is_help=True, add_completion=False,
 catalog_app = typer.Typer(no_args_is_help=True, help="Catalog files: check them.")
 app.add_typer(catalog_app, name="catalog")
 
+#: Prefect settings of every command that runs a flow; each applies only when the variable is
+#: unset, so a user's own configuration wins. README "Prefect settings" explains each.
+PREFECT_DEFAULTS = {
+    # nothing leaves the machine
+    "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+    "DO_NOT_TRACK": "1",
+    # a fresh ephemeral server needs 24-33 s to create its database here; the default is 20 s
+    "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
+    # the console shows tipforge's progress; Prefect's INFO lines still reach the API (the UI)
+    "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
+    # the task-run recorder writes events in batches every half second instead of one by one
+    # every 5 s, so it keeps up with hundreds of short tasks and settles quickly at exit
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "100",
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "0.5",
+}
 
-def _fail(exc: BaseException) -> None:
+Runner = Annotated[str, typer.Option(help="Where tasks run: threads, processes or dask")]
+Workers = Annotated[int | None, typer.Option(help="Parallel workers (default: one per core)")]
+DaskAddress = Annotated[str | None, typer.Option(
+    help="Scheduler of an existing Dask cluster, e.g. tcp://10.0.0.5:8786 (with --runner dask)")]
+Verbose = Annotated[bool, typer.Option("--verbose", help="Show Prefect's own log lines")]
+
+
+def _fail(exc: BaseException | str, code: int = 2) -> None:
     typer.echo(f"tipforge: error: {exc}", err=True)
-    raise typer.Exit(code=2)
+    raise typer.Exit(code=code)
+
+
+def _prefect_environment(verbose: bool = False) -> None:
+    os.environ.setdefault("PREFECT_HOME", str(Path.cwd() / ".prefect"))
+    for key, value in PREFECT_DEFAULTS.items():
+        os.environ.setdefault(key, value)
+    if verbose:
+        os.environ["PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL"] = "INFO"
+
+
+@contextmanager
+def _progress_bars() -> Iterator[Callable[[str, int, int, str], None]]:
+    """Rich progress bars, one per stage, fed by :mod:`flows.progress`."""
+    from flows import progress
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=False, highlight=False)
+    bars = Progress(TextColumn("  {task.fields[stage]:<18}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=console,
+                    transient=False, disable=not console.is_terminal)
+    ids: dict[str, Any] = {}
+
+    def listener(stage: str, done: int, total: int, message: str) -> None:
+        if not console.is_terminal:  # logs and CI: one line per step
+            typer.echo(f"  {stage} {done}/{total}" + (f": {message}" if message else ""))
+            return
+        if stage not in ids:
+            ids[stage] = bars.add_task(stage, total=total, stage=stage, last="")
+        bars.update(ids[stage], completed=done, total=total, last=message[:60])
+
+    progress.subscribe(listener)
+    try:
+        with bars:
+            yield listener
+    finally:
+        progress.unsubscribe(listener)
+
+
+def _run_flow(call: Callable[[], Any]) -> Any:
+    """Run a flow (returning its final state) and settle the API before the command exits."""
+    from flows.runtime import settle
+
+    state = call()
+    settle(getattr(state.state_details, "flow_run_id", None))
+    return state
+
+
+def _print_run(run_dir: Path) -> None:
+    from tipforge import stages, store
+
+    n = store.read_table(run_dir, "contact_areas").num_rows
+    typer.echo(f"  {n} contact areas, difference matrix {n} × {n}")
+    chosen = next(r for r in store.read_table(run_dir, "elbow").to_pylist() if r["chosen"])
+    typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
+               f"({'proven optimal' if chosen['optimal'] else chosen['status']})")
+    for r in stages.design_summary(run_dir):
+        typer.echo(f"  fingertip {r['fingertip']}: {r['areas']} areas, RMS residual "
+                   f"{r['designed_rms_mm']:.3f} mm (flat: {r['flat_rms_mm']:.3f} mm)")
+    typer.echo(f"  printable STL/3MF: {run_dir / 'fingertips'}")
+    if not (run_dir / "plans.parquet").is_file():
+        return
+    summary = stages.evaluation_summary(run_dir)
+    typer.echo(f"  {summary['plans']} plans ({summary['feasible']} feasible, "
+               f"{summary['failed']} failed)")
+    for r in summary["pairs"]:
+        rms = "-" if r["mean_rms_mm"] is None else f"{r['mean_rms_mm']:.3f} mm"
+        force = ("-" if r["median_break_force_n"] is None
+                 else f"{r['median_break_force_n']:.1f} N")
+        typer.echo(f"  {r['pair']:<10} planner residual {rms}, median break force {force}")
+    for line in stages.stability_summary(run_dir):
+        typer.echo(f"  {line}")
+
+
+def _finish(state: Any, what: str) -> Any:
+    """The flow's result; a failed flow exits non-zero with its one-line reason."""
+    result = state.result(raise_on_failure=False)
+    if isinstance(result, BaseException) or result is None:
+        reason = result if isinstance(result, BaseException) else state.message
+        _fail(f"{what} failed: {reason}", code=1)
+    return result
 
 
 @app.command()
@@ -31,82 +140,140 @@ def run(
     = None,
     benchmark: Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
     = None,
-    runs_root: Annotated[Path, typer.Option(help="Where run directories are created")]
-    = Path("runs"),
+    runs_root: Annotated[str, typer.Option(
+        help="Where run directories are created: a path or a file:// URL")] = "runs",
     seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
     density: Annotated[float, typer.Option(help="Surface samples per m²")] = SAMPLING_DENSITY,
     k: Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
     = None,
+    iterations: Annotated[int, typer.Option(help="Planner samples per range (Algorithm 2)")]
+    = 9,
+    robustness_samples: Annotated[int, typer.Option(help="Perturbed grasps per plan")] = 24,
+    pair: Annotated[list[str] | None, typer.Option(
+        help="A fingertip pair to evaluate, e.g. I-II (repeatable; default: every pair)")]
+    = None,
+    runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
+    verbose: Verbose = False,
 ) -> None:
-    """Run the pipeline on the shipped catalogs and print where its output is.
+    """Run the pipeline (design → evaluate → report) and print where its report is.
 
-    Stages that exist: training contact areas (eq. 1-2) and their difference matrix (eq. 3).
+    Finished work is reused: a re-run with the same inputs and parameters takes its results
+    from Prefect's cache, as does a run started again after a crash.
     """
+    _prefect_environment(verbose)
+    from flows.pipeline import pipeline
+
+    from tipforge import stages
+
+    try:
+        setup = stages.start_run(str(training) if training else None,
+                                 str(benchmark) if benchmark else None, runs_root, None, {})
+        run_dir = setup["run_dir"]
+        typer.echo(f"tipforge run → {run_dir}")
+        with _progress_bars():
+            state = _run_flow(lambda: pipeline(
+                training=setup["training"], benchmark=setup["benchmark"], run_dir=str(run_dir),
+                seed=seed, density=density, k=k, iterations=iterations,
+                robustness_samples=robustness_samples, pairs=pair, runner=runner,
+                workers=workers, dask_address=dask_address, return_state=True))
+        result = state.result(raise_on_failure=False)
+        if isinstance(result, BaseException):
+            _fail(f"run failed: {result}", code=1)
+        _print_run(run_dir)
+        typer.echo(f"output: {run_dir}")
+        typer.echo(f"report: {result['report']}")
+        if state.is_failed():
+            _fail(f"run finished with failures: {state.message}", code=1)
+    except (TipforgeError, ValueError) as exc:
+        _fail(exc)
+
+
+@app.command()
+def design(
+    training: Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
+    = None,
+    runs_root: Annotated[str, typer.Option(
+        help="Where run directories are created: a path or a file:// URL")] = "runs",
+    seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
+    density: Annotated[float, typer.Option(help="Surface samples per m²")] = SAMPLING_DENSITY,
+    k: Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
+    = None,
+    runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
+    verbose: Verbose = False,
+) -> None:
+    """Design fingertips from a training catalog into a new run directory (no evaluation)."""
+    _prefect_environment(verbose)
+    from flows.design import design as design_flow
+    from flows.runners import task_runner
+
+    from tipforge import stages
+
+    try:
+        setup = stages.start_run(str(training) if training else None, None, runs_root, None,
+                                 {"design": {"seed": seed, "density": density, "k": k}})
+        run_dir = setup["run_dir"]
+        typer.echo(f"tipforge design → {run_dir}")
+        flow = design_flow.with_options(task_runner=task_runner(runner, workers, dask_address))
+        with _progress_bars():
+            state = _run_flow(lambda: flow(setup["training"], str(run_dir), seed=seed,
+                                           density=density, k=k, return_state=True))
+        _finish(state, "design")
+        stages.finish_run(run_dir, "completed", "design only", {})
+        _print_run(run_dir)
+        typer.echo(f"output: {run_dir}")
+    except (TipforgeError, ValueError) as exc:
+        _fail(exc)
+
+
+@app.command()
+def evaluate(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory with fingertip designs")],
+    benchmark: Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
+    = None,
+    seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
+    iterations: Annotated[int, typer.Option(help="Planner samples per range (Algorithm 2)")]
+    = 9,
+    robustness_samples: Annotated[int, typer.Option(help="Perturbed grasps per plan")] = 24,
+    pair: Annotated[list[str] | None, typer.Option(
+        help="A fingertip pair to evaluate, e.g. I-II (repeatable; default: every pair)")]
+    = None,
+    runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
+    verbose: Verbose = False,
+) -> None:
+    """Plan and score every (benchmark object, fingertip pair) with RUN_DIR's fingertips, into
+    RUN_DIR (plans already made with the same inputs are reused), and rebuild its report."""
+    _prefect_environment(verbose)
+    from flows.evaluate import evaluate as evaluate_flow
+    from flows.runners import task_runner
+
     from tipforge import stages, store
 
     try:
-        cat = load_catalog(training or shipped_catalog("training"))
-        params = stages.DesignParams(density=density, seed=seed, k=k)
-        run_dir = stages.new_run_dir(runs_root)
-        timings: dict[str, float] = {}
-        objects = [o for o in cat.objects if o.grasps]
-        done = [0]
-
-        def progress(name: str) -> None:
-            done[0] += 1
-            typer.echo(f"  contact areas: {name} ({done[0]}/{len(objects)})")
-
-        typer.echo(f"tipforge run → {run_dir}")
-        areas_path = stages.timed(timings, "contact_areas", lambda: stages.extract_training_areas(
-            cat, run_dir, params, progress))
-        diff_path = stages.timed(timings, "differences",
-                                 lambda: stages.compute_differences(run_dir))
-        prim_path = stages.timed(timings, "clustering",
-                                 lambda: stages.cluster_primitives(run_dir, params))
-        tips_path = stages.timed(timings, "fingertips",
-                                 lambda: stages.design_fingertips(run_dir, params))
-        bench = load_catalog(benchmark or shipped_catalog("benchmark"))
-        eval_params = stages.EvaluateParams(seed=seed)
-
-        def plan_progress(msg: str) -> None:
-            typer.echo(f"  plan: {msg}")
-
-        plans_path = stages.timed(timings, "evaluate", lambda: stages.evaluate(
-            run_dir, bench, eval_params, plan_progress))
-        missing: list[str] = []
-        store.write_manifest(run_dir, stages.manifest(
-            {"training": cat, "benchmark": bench},
-            {"design": params.as_dict(), "evaluate": eval_params.as_dict()}, timings, missing))
-        n = store.read_table(run_dir, "contact_areas").num_rows
-        typer.echo(f"  {n} contact areas: {areas_path}")
-        typer.echo(f"  difference matrix ({n} × {n}): {diff_path}")
-        elbow_rows = store.read_table(run_dir, "elbow").to_pylist()
-        chosen = next(r for r in elbow_rows if r["chosen"])
-        typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
-                   f"({'proven optimal' if chosen['optimal'] else chosen['status']}): "
-                   f"{prim_path}")
-        for r in store.read_table(run_dir, "fingertips").to_pylist():
-            if r["primitive"] is not None:
-                typer.echo(f"  fingertip {r['fingertip']}: {r['n_areas']} areas, eq. 10 "
-                           f"objective {r['objective']:.3g} m², {r['status']}")
-        typer.echo(f"  fingertip designs: {tips_path}; printable STL/3MF in "
-                   f"{run_dir / 'fingertips'}")
-        plans = store.read_table(run_dir, "plans").to_pandas()
-        ok = plans[plans.status == "ok"]
-        typer.echo(f"  {len(plans)} plans ({len(ok)} feasible, "
-                   f"{int((plans.status == 'failed').sum())} failed): {plans_path}")
-        if len(ok):
-            by_pair = ok.groupby("pair").rms_mm.mean().sort_values()
-            typer.echo("  mean planner residual (RMS per finger, mm): " + ", ".join(
-                f"{p} {v:.3f}" for p, v in by_pair.items()))
-        summary = stages.stability_summary(run_dir)
-        for line in summary:
-            typer.echo(f"  {line}")
-        report = stages.timed(timings, "report", lambda: _build_report(run_dir))
-        store.write_manifest(run_dir, {**store.read_manifest(run_dir), "timings_s": timings})
-        typer.echo(f"output: {run_dir}")
-        typer.echo(f"report: {report}")
-    except TipforgeError as exc:
+        if not (run_dir / "fingertips.parquet").is_file():
+            raise TipforgeError(f"{run_dir} has no fingertip designs (fingertips.parquet); "
+                                f"run `tipforge design` first")
+        bench = str(benchmark or shipped_catalog("benchmark"))
+        flow = evaluate_flow.with_options(task_runner=task_runner(runner, workers, dask_address))
+        typer.echo(f"tipforge evaluate → {run_dir}")
+        with _progress_bars():
+            state = _run_flow(lambda: flow(str(run_dir), bench, seed=seed, iterations=iterations,
+                                           robustness_samples=robustness_samples, pairs=pair,
+                                           return_state=True))
+        result = state.result(raise_on_failure=False)
+        if isinstance(result, BaseException):
+            _fail(f"evaluate failed: {result}", code=1)
+        manifest = store.read_manifest(run_dir)
+        params = manifest.get("parameters", {})
+        params["evaluate"] = stages.evaluate_params(seed, iterations, robustness_samples,
+                                                    pair).as_dict()
+        store.write_manifest(run_dir, {**manifest, "parameters": params})
+        stages.finish_run(run_dir, "failed" if state.is_failed() else "completed",
+                          state.message or "", manifest.get("timings_s", {}))
+        _print_run(run_dir)
+        typer.echo(f"report: {_build_report(run_dir)}")
+        if state.is_failed():
+            _fail(f"evaluate finished with failures: {state.message}", code=1)
+    except (TipforgeError, ValueError) as exc:
         _fail(exc)
 
 
@@ -128,6 +295,68 @@ def report(
             raise TipforgeError(f"{run_dir} is not a run directory (no manifest.json)")
         typer.echo(f"report: {_build_report(run_dir)}")
     except TipforgeError as exc:
+        _fail(exc)
+
+
+@app.command()
+def export(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory with fingertip designs")],
+    out: Annotated[Path, typer.Option(help="Directory to write the files into")] = Path("."),
+    fingertip: Annotated[list[str] | None, typer.Option(
+        help="Fingertip to export, e.g. II (repeatable; default: all, flat included)")] = None,
+) -> None:
+    """Write printable fingertip solids (STL and 3MF, millimetres) of RUN_DIR's designs."""
+    from tipforge import stages, store
+
+    try:
+        path = run_dir / "fingertips.parquet"
+        if not path.is_file():
+            raise TipforgeError(f"{run_dir} has no fingertip designs (fingertips.parquet)")
+        names = fingertip or stages.fingertip_names(path)
+        for name in names:
+            row = stages.stored_fingertip(path, name)
+            for f in stages.export_printables(out, name, store.design_from_row(row)):
+                typer.echo(f"fingertip {name}: {f}")
+    except TipforgeError as exc:
+        _fail(exc)
+
+
+@app.command()
+def serve(
+    cron: Annotated[str, typer.Option(
+        help="Schedule of the pipeline deployment (cron, server time zone UTC)")] = "0 2 * * *",
+    evaluate_cron: Annotated[str | None, typer.Option(
+        help="Schedule of the evaluate deployment (default: none, run on demand)")] = None,
+    evaluate_run_dir: Annotated[Path | None, typer.Option(
+        help="Run whose designs the scheduled evaluate deployment re-plans")] = None,
+    training: Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
+    = None,
+    benchmark: Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
+    = None,
+    runs_root: Annotated[str, typer.Option(
+        help="Where scheduled runs write: a path or a file:// URL")] = "runs",
+    verbose: Verbose = False,
+) -> None:
+    """Serve the pipeline and evaluate deployments against a running Prefect server.
+
+    Start the server first (`make server`, bound to 127.0.0.1) and export
+    PREFECT_API_URL=http://127.0.0.1:4200/api. Runs: `prefect deployment run pipeline/tipforge`.
+    """
+    _prefect_environment(verbose)
+    if not os.environ.get("PREFECT_API_URL"):
+        _fail("tipforge serve needs a running Prefect server: start one with `make server` and "
+              "export PREFECT_API_URL=http://127.0.0.1:4200/api")
+    from flows.serve import serve_deployments
+
+    try:
+        root = str(Path(runs_root).resolve()) if "://" not in runs_root else runs_root
+        serve_deployments(cron=cron, evaluate_cron=evaluate_cron,
+                          evaluate_run_dir=(str(evaluate_run_dir.resolve())
+                                            if evaluate_run_dir else None),
+                          training=str((training or shipped_catalog("training")).resolve()),
+                          benchmark=str((benchmark or shipped_catalog("benchmark")).resolve()),
+                          runs_root=root)
+    except (TipforgeError, ValueError) as exc:
         _fail(exc)
 
 
@@ -155,7 +384,7 @@ def catalog_check(
 
 def main() -> None:
     """Entry point of the ``tipforge`` script."""
-    app(prog_name="tipforge")
+    sys.exit(app(prog_name="tipforge", standalone_mode=True))
 
 
 if __name__ == "__main__":

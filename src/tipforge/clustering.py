@@ -32,6 +32,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -567,10 +568,24 @@ def elbow(gamma: ArrayLike, k_max: int, method: str = "exact", **kwargs: object)
     """Cluster for K = 1..k_max and choose K at the knee of W(K) (Section III-B)."""
     g = check_gamma(gamma)
     k_max = _check_k(k_max, len(g))
-    results = tuple(cluster(g, k, method=method, **kwargs) for k in range(1, k_max + 1))  # type: ignore[arg-type]
-    ks = np.arange(1, k_max + 1)
-    w = np.array([mean_pairwise_difference(g, r.labels) for r in results])
-    return Elbow(ks=ks, w=w, clusterings=results, chosen=knee(ks, w))
+    results = [cluster(g, k, method=method, **kwargs) for k in range(1, k_max + 1)]  # type: ignore[arg-type]
+    return elbow_of(g, results)
+
+
+def elbow_of(gamma: ArrayLike, clusterings: Sequence[Clustering]) -> Elbow:
+    """The elbow curve of clusterings already computed for K = 1..k_max (one per K, in order),
+    e.g. by parallel tasks."""
+    g = check_gamma(gamma)
+    ks = np.array([c.k for c in clusterings], dtype=np.int64)
+    if len(ks) == 0 or not np.array_equal(ks, np.arange(1, len(ks) + 1)):
+        raise ClusteringError(f"Expected clusterings for K = 1..k_max in order, got K = "
+                              f"{ks.tolist()}")
+    for c in clusterings:
+        if len(c.labels) != len(g):
+            raise ClusteringError(f"Expected clusterings of the {len(g)} areas of the matrix, "
+                                  f"got one of {len(c.labels)} (K = {c.k})")
+    w = np.array([mean_pairwise_difference(g, c.labels) for c in clusterings])
+    return Elbow(ks=ks, w=w, clusterings=tuple(clusterings), chosen=knee(ks, w))
 
 
 def adjusted_rand_index(a: ArrayLike, b: ArrayLike) -> float:

@@ -7,6 +7,7 @@ functions, so the work and its storage are defined once.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -20,15 +21,15 @@ import pyarrow as pa
 
 from tipforge import store
 from tipforge.catalog import Catalog, CatalogObject
-from tipforge.clustering import ClusteringError, elbow
-from tipforge.contact import TipShape, difference_matrix
+from tipforge.clustering import Clustering, ClusteringError, cluster, elbow_of
+from tipforge.contact import TipShape, difference_pairs
 from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, export_3mf, export_stl, flat, solid
 from tipforge.planner import PlannerParams, plan
 from tipforge.shapes import build_mesh
 from tipforge.stability import PAPER_DIRECTIONS, StabilityParams, pull_test, robustness
-from tipforge.training import catalog_areas, object_seed
+from tipforge.training import object_areas, object_seed
 
 
 @dataclass(frozen=True)
@@ -50,9 +51,10 @@ class DesignParams:
 
 
 def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
-    """A fresh ``root/<prefix>-<UTC timestamp>`` directory (suffixed if it exists)."""
+    """A fresh ``root/<prefix>-<UTC timestamp>`` directory (suffixed if it exists); ``root`` is
+    a path or a ``file://`` URL (:func:`tipforge.store.resolve_root`)."""
     stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    base = Path(root) / f"{prefix}-{stamp}"
+    base = store.resolve_root(root) / f"{prefix}-{stamp}"
     path, k = base, 1
     while path.exists():
         path = base.with_name(f"{base.name}-{k}")
@@ -61,38 +63,97 @@ def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
     return path
 
 
-def extract_training_areas(catalog: Catalog, run_dir: Path, params: DesignParams,
-                           progress: Callable[[str], None] | None = None) -> Path:
-    """Training contact areas of every example grasp → ``contact_areas.parquet``."""
-    areas = catalog_areas(catalog, params.tip, params.density, params.seed, progress)
-    return store.write_table(run_dir, "contact_areas", store.areas_table(areas))
+def object_area_table(obj: CatalogObject, params: DesignParams) -> pa.Table:
+    """The contact areas of one training object's example grasps (eq. 1-2) as a
+    ``contact_areas`` table, ids from 0 (:func:`merge_area_tables` numbers the catalog)."""
+    return store.areas_table(object_areas(obj, params.tip, 0, params.density, params.seed))
 
 
-def compute_differences(run_dir: Path) -> Path:
-    """The difference matrix of the stored contact areas → ``differences.parquet``."""
-    areas = store.areas_from_table(store.read_table(run_dir, "contact_areas"))
-    gamma = difference_matrix([a.area for a in areas])
-    return store.write_table(run_dir, "differences", store.differences_table(gamma))
+def merge_area_tables(tables: list[pa.Table]) -> pa.Table:
+    """Per-object area tables, in catalog order, as one table with ids 0..N-1."""
+    if not tables:
+        raise TipforgeError("the training catalog has no example grasps: no contact areas to "
+                            "cluster")
+    merged = pa.concat_tables(tables)
+    ids = pa.array(np.arange(merged.num_rows), pa.int32())
+    return store.check_table("contact_areas", merged.set_column(0, "area_id", ids))
 
 
-def cluster_primitives(run_dir: Path, params: DesignParams) -> Path:
-    """Elbow curve and chosen assignment from the stored differences → ``elbow.parquet``,
-    ``primitives.parquet``."""
-    areas = store.read_table(run_dir, "contact_areas")
-    n = areas.num_rows
-    gamma = store.gamma_from_table(store.read_table(run_dir, "differences"), n)
+#: Pairs of contact areas per difference task: at about 10 µs a pair (bench/difference.py) a
+#: block is a few tenths of a second, long enough that scheduling it costs little, and N = 200
+#: areas (19 900 pairs) is one block.
+DIFFERENCE_BLOCK_PAIRS = 20_000
+
+
+def difference_blocks(n: int, pairs_per_block: int = DIFFERENCE_BLOCK_PAIRS
+                      ) -> list[tuple[int, int]]:
+    """Row ranges [start, stop) of the upper triangle of an N × N difference matrix holding
+    about ``pairs_per_block`` pairs each (row i holds the N - 1 - i pairs (i, j > i))."""
+    if n < 2:
+        return [(0, n)]
+    per_row = np.arange(n - 1, -1, -1)
+    total = int(per_row.sum())
+    blocks = max(1, -(-total // pairs_per_block))
+    bounds = np.searchsorted(np.cumsum(per_row), np.linspace(0, total, blocks + 1)[1:-1])
+    edges = [0, *sorted({int(b) + 1 for b in bounds}), n]
+    return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
+
+
+def difference_block(areas_path: Path, start: int, stop: int) -> pa.Table:
+    """γ (eq. 3) of every pair (i, j > i) with i in [start, stop), as (i, j, gamma) rows."""
+    areas = store.areas_from_table(store.read_table(Path(areas_path).parent,
+                                                    Path(areas_path).stem,
+                                                    schema="contact_areas"))
+    n = len(areas)
+    i, j = np.triu_indices(n, k=1)
+    keep = (i >= start) & (i < stop)
+    pairs = np.stack([i[keep], j[keep]], axis=1)
+    g = difference_pairs([a.area for a in areas], pairs)
+    return pa.table({"i": pa.array(pairs[:, 0], pa.int32()), "j": pa.array(pairs[:, 1], pa.int32()),
+                     "gamma": pa.array(g, pa.float64())})
+
+
+def merge_difference_blocks(blocks: list[pa.Table], n: int) -> pa.Table:
+    """Upper-triangle blocks as the full ``differences`` table (every ordered pair i != j)."""
+    gamma = np.zeros((n, n), dtype=np.float64)
+    for b in blocks:
+        i, j = b.column("i").to_numpy(), b.column("j").to_numpy()
+        gamma[i, j] = gamma[j, i] = b.column("gamma").to_numpy()
+    return store.differences_table(gamma)
+
+
+def _gamma(differences_path: Path, n: int) -> np.ndarray:
+    path = Path(differences_path)
+    return store.gamma_from_table(store.read_table(path.parent, path.stem, schema="differences"),
+                                  n)
+
+
+def k_range(n: int, params: DesignParams) -> list[int]:
+    """The K of the elbow curve: 1..min(k_max, N), extended to a fixed ``params.k``."""
     if params.k is not None and not 1 <= params.k <= n:
         raise ClusteringError(f"Expected the fixed number of primitives k in [1, {n}] (the "
                               f"number of contact areas), got {params.k}")
-    k_max = min(max(params.k_max, params.k or 0), n)
-    result = elbow(gamma, k_max, method=params.clustering, rng=params.seed)
+    return list(range(1, min(max(params.k_max, params.k or 0), n) + 1))
+
+
+def cluster_for_k(differences_path: Path, n: int, k: int, params: DesignParams) -> Clustering:
+    """The clustering of the N stored areas into K primitives (Section III-B)."""
+    return cluster(_gamma(differences_path, n), k, method=params.clustering, rng=params.seed)
+
+
+def primitive_tables(areas_path: Path, differences_path: Path,
+                     clusterings: list[Clustering], params: DesignParams) -> dict[str, pa.Table]:
+    """The elbow of W(K) over the clusterings and the chosen assignment → the ``elbow`` and
+    ``primitives`` tables."""
+    path = Path(areas_path)
+    ids = store.read_table(path.parent, path.stem, schema="contact_areas").column(
+        "area_id").to_pylist()
+    result = elbow_of(_gamma(differences_path, len(ids)), clusterings)
     if params.k is not None:
         result = type(result)(ks=result.ks, w=result.w, clusterings=result.clusterings,
                               chosen=params.k)
-    store.write_table(run_dir, "elbow", store.elbow_table(result))
-    ids = areas.column("area_id").to_pylist()
-    return store.write_table(run_dir, "primitives",
-                             store.primitives_table(ids, result.best.labels, result.chosen))
+    return {"elbow": store.elbow_table(result),
+            "primitives": store.primitives_table(ids, result.best.labels, result.chosen)}
 
 
 ROMAN = ("I", "II", "III", "IV", "V", "VI", "VII", "VIII", "IX", "X", "XI", "XII")
@@ -103,37 +164,75 @@ def fingertip_name(primitive: int) -> str:
     return ROMAN[primitive] if primitive < len(ROMAN) else f"F{primitive + 1}"
 
 
-def design_fingertips(run_dir: Path, params: DesignParams) -> Path:
-    """One SQP design per primitive plus the flat baseline → ``fingertips.parquet``,
-    ``design_residuals.parquet`` and printable ``fingertips/<name>.stl`` / ``.3mf``."""
-    areas = store.areas_from_table(store.read_table(run_dir, "contact_areas"))
-    prim = store.read_table(run_dir, "primitives").column("primitive").to_pylist()
-    rows, residual_rows = [], []
-    base = flat(params.tip)
-    for c in sorted(set(prim)):
-        members = [a for a, p in zip(areas, prim, strict=True) if p == c]
-        name = fingertip_name(c)
-        d = design([a.area.points for a in members], params.tip)
-        rows.append(store.fingertip_row(name, c, d, len(members)))
-        flat_res = flat(params.tip, [a.area.points for a in members]).residuals
-        for a, g, gf in zip(members, d.residuals, flat_res, strict=True):
-            residual_rows.append({"area_id": a.area_id, "fingertip": name, "primitive": c,
-                                  "gamma": float(g), "rms_mm": float(np.sqrt(g) * 1e3)})
-            residual_rows.append({"area_id": a.area_id, "fingertip": "flat", "primitive": c,
-                                  "gamma": float(gf), "rms_mm": float(np.sqrt(gf) * 1e3)})
-        export_printables(run_dir, name, d)
-    rows.append(store.fingertip_row("flat", None, base, 0))
-    export_printables(run_dir, "flat", base)
-    store.write_table(run_dir, "design_residuals",
-                      store.rows_table("design_residuals", residual_rows))
-    return store.write_table(run_dir, "fingertips", store.rows_table("fingertips", rows))
+def primitives(primitives_path: Path) -> list[int]:
+    """The primitives of a stored assignment, in order."""
+    path = Path(primitives_path)
+    return sorted(set(store.read_table(path.parent, path.stem, schema="primitives").column(
+        "primitive").to_pylist()))
 
 
-def export_printables(run_dir: Path, name: str, d: Design) -> None:
+def design_primitive(areas_path: Path, primitives_path: Path, primitive: int,
+                     params: DesignParams) -> dict[str, list[dict[str, Any]]]:
+    """The SQP fingertip of one primitive (eq. 8-10) and its residuals beside the flat tip's on
+    the same member areas → ``fingertips`` and ``design_residuals`` rows."""
+    a_path, p_path = Path(areas_path), Path(primitives_path)
+    areas = store.areas_from_table(store.read_table(a_path.parent, a_path.stem,
+                                                    schema="contact_areas"))
+    prim = store.read_table(p_path.parent, p_path.stem, schema="primitives").column(
+        "primitive").to_pylist()
+    members = [a for a, p in zip(areas, prim, strict=True) if p == primitive]
+    if not members:
+        raise TipforgeError(f"primitive {primitive} has no member contact areas")
+    name = fingertip_name(primitive)
+    d = design([a.area.points for a in members], params.tip)
+    flat_res = flat(params.tip, [a.area.points for a in members]).residuals
+    residual_rows = []
+    for a, g, gf in zip(members, d.residuals, flat_res, strict=True):
+        for tip, value in ((name, g), ("flat", gf)):
+            residual_rows.append({"area_id": a.area_id, "fingertip": tip, "primitive": primitive,
+                                  "gamma": float(value), "rms_mm": float(np.sqrt(value) * 1e3)})
+    return {"fingertips": [store.fingertip_row(name, primitive, d, len(members))],
+            "design_residuals": residual_rows}
+
+
+def flat_fingertip(params: DesignParams) -> dict[str, list[dict[str, Any]]]:
+    """The flat baseline fingertip's ``fingertips`` row."""
+    return {"fingertips": [store.fingertip_row("flat", None, flat(params.tip), 0)],
+            "design_residuals": []}
+
+
+def merge_rows(parts: list[dict[str, list[dict[str, Any]]]]) -> dict[str, pa.Table]:
+    """Row lists of several steps, concatenated per table, as tables of their schemas."""
+    names = sorted({name for part in parts for name in part})
+    return {name: store.rows_table(name, [r for part in parts for r in part.get(name, [])])
+            for name in names}
+
+
+def stored_fingertip(fingertips_path: Path, name: str) -> dict[str, Any]:
+    """One row of a ``fingertips`` table by fingertip name."""
+    path = Path(fingertips_path)
+    rows = store.read_table(path.parent, path.stem, schema="fingertips").to_pylist()
+    for row in rows:
+        if row["fingertip"] == name:
+            return dict(row)
+    raise TipforgeError(f"no fingertip {name!r} in {str(path)!r} (it has "
+                        f"{', '.join(r['fingertip'] for r in rows)})")
+
+
+def export_fingertip(run_dir: Path, row: dict[str, Any]) -> list[Path]:
+    """``fingertips/<name>.stl`` and ``.3mf`` of one ``fingertips`` row."""
+    name = row["fingertip"]
+    return export_printables(run_dir, name, store.design_from_row(row))
+
+
+def export_printables(run_dir: Path, name: str, d: Design) -> list[Path]:
     """``fingertips/<name>.stl`` and ``.3mf`` (millimetres) for the printer."""
     mesh = solid(d)
-    export_stl(mesh, Path(run_dir) / "fingertips" / f"{name}.stl")
-    export_3mf(mesh, Path(run_dir) / "fingertips" / f"{name}.3mf", name=f"fingertip {name}")
+    folder = Path(run_dir) / "fingertips"
+    out = [folder / f"{name}.stl", folder / f"{name}.3mf"]
+    export_stl(mesh, out[0])
+    export_3mf(mesh, out[1], name=f"fingertip {name}")
+    return out
 
 
 @dataclass(frozen=True)
@@ -170,48 +269,82 @@ def pair_name(a: str, b: str) -> str:
     return f"{a}-{b}"
 
 
-def load_designs(run_dir: Path) -> dict[str, Design]:
-    """The run's fingertip designs by name."""
+def load_designs(fingertips_path: Path) -> dict[str, Design]:
+    """The fingertip designs of a ``fingertips`` table by name."""
+    path = Path(fingertips_path)
     return {r["fingertip"]: store.design_from_row(r)
-            for r in store.read_table(run_dir, "fingertips").to_pylist()}
+            for r in store.read_table(path.parent, path.stem, schema="fingertips").to_pylist()}
 
 
-def plan_object(run_dir: Path, obj: CatalogObject, pair: tuple[str, str],
-                params: EvaluateParams) -> dict[str, Any]:
-    """Plan one (object, fingertip pair) and persist it as its own part file, so finished work
-    is never lost; a bad object fails its own plan with the reason in the row."""
-    designs = load_designs(run_dir)
+def plan_seed(obj: CatalogObject, params: EvaluateParams) -> int:
+    """The planner's seed on an object: the same for every pair (a paired comparison)."""
+    return int(object_seed(params.seed, obj.name).integers(2**31))
+
+
+PLAN_TABLES = ("plans", "plan_points", "stability", "robustness")
+
+
+def plan_tables(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str],
+                params: EvaluateParams, run_id: str = "") -> dict[str, pa.Table]:
+    """Plan one (object, fingertip pair) (Algorithm 2) and score the grasp (pull test and
+    robustness) → one row of ``plans`` and the object's ``plan_points``, ``stability`` and
+    ``robustness`` rows. ``run_id`` records which run computed the rows. A bad object raises
+    a :class:`TipforgeError` naming it; :func:`failed_plan_tables` records it."""
+    designs = load_designs(fingertips_path)
     name = pair_name(*pair)
-    seed_gen = object_seed(params.seed, obj.name)  # same samples for every pair: paired tests
-    seed = int(seed_gen.integers(2**31))
-    points: list[dict[str, Any]] = []
-    stab: list[dict[str, Any]] = []
-    rob: list[dict[str, Any]] = []
+    for tip in pair:
+        if tip not in designs:
+            raise TipforgeError(f"fingertip {tip!r} is not in the run's designs "
+                                f"({', '.join(designs)})")
+    seed = plan_seed(obj, params)
     try:
-        for tip in pair:
-            if tip not in designs:
-                raise TipforgeError(f"fingertip {tip!r} is not in the run's designs "
-                                    f"({', '.join(designs)})")
         mesh = build_mesh(obj)
         result = plan(mesh, designs[pair[0]], designs[pair[1]], params.planner, rng=seed)
-        row = store.plan_row(obj.name, name, pair[0], pair[1], result, seed)
-        points = store.plan_points_rows(obj.name, name, result)
-        if result.feasible:
-            stab, rob = score_grasp(mesh, result, designs[pair[0]], designs[pair[1]],
-                                    obj.name, name, params, seed)
     except TipforgeError as exc:
-        row = store.plan_row(obj.name, name, pair[0], pair[1], None, seed, status="failed",
-                             message=str(exc))
+        raise type(exc)(f"object {obj.name!r}, pair {name}: {exc}") from exc
+    row = {**store.plan_row(obj.name, name, pair[0], pair[1], result, seed), "run_id": run_id}
+    stab: list[dict[str, Any]] = []
+    rob: list[dict[str, Any]] = []
+    if result.feasible:
+        stab, rob = score_grasp(mesh, result, designs[pair[0]], designs[pair[1]], obj.name, name,
+                                params, seed)
+    return {"plans": store.rows_table("plans", [row]),
+            "plan_points": store.rows_table("plan_points",
+                                            store.plan_points_rows(obj.name, name, result)),
+            "stability": store.rows_table("stability", stab),
+            "robustness": store.rows_table("robustness", rob)}
+
+
+def failed_plan_tables(obj: CatalogObject, pair: tuple[str, str], params: EvaluateParams,
+                       message: str, run_id: str = "") -> dict[str, pa.Table]:
+    """The record of a plan that failed: a ``plans`` row with status "failed" and the reason."""
+    row = store.plan_row(obj.name, pair_name(*pair), pair[0], pair[1], None,
+                         plan_seed(obj, params), status="failed", message=message)
+    tables = {t: store.rows_table(t, []) for t in PLAN_TABLES}
+    tables["plans"] = store.rows_table("plans", [{**row, "run_id": run_id}])
+    return tables
+
+
+def part_key(obj_name: str, pair: str) -> str:
+    """The file-name key of an (object, pair): any object name is a safe file name."""
+    return f"{quote(obj_name, safe='')}__{quote(pair, safe='')}"
+
+
+def write_plan_parts(run_dir: Path, obj_name: str, pair: str,
+                     tables: dict[str, pa.Table]) -> Path:
+    """One (object, pair)'s tables as part files in ``run_dir/parts`` (finished work is never
+    lost); ``plans`` is written last, so a plans part means the others are complete."""
     parts = Path(run_dir) / "parts"
-    key = f"{quote(obj.name, safe='')}__{quote(name, safe='')}"  # any object name is a file name
-    store.write_table(parts, f"plans__{key}", store.rows_table("plans", [row]), schema="plans")
-    store.write_table(parts, f"plan_points__{key}", store.rows_table("plan_points", points),
-                      schema="plan_points")
-    store.write_table(parts, f"stability__{key}", store.rows_table("stability", stab),
-                      schema="stability")
-    store.write_table(parts, f"robustness__{key}", store.rows_table("robustness", rob),
-                      schema="robustness")
-    return row
+    key = part_key(obj_name, pair)
+    for table in (*PLAN_TABLES[1:], PLAN_TABLES[0]):
+        path = store.write_table(parts, f"{table}__{key}", tables[table], schema=table)
+    return path
+
+
+def finished_plans(run_dir: Path) -> set[str]:
+    """Part keys of the (object, pair) plans already written in ``run_dir``."""
+    return {f.stem.removeprefix("plans__") for f in (Path(run_dir) / "parts").glob(
+        "plans__*.parquet")}
 
 
 #: The paper's dynamometer limit (Fig 13): stored forces are uncapped; this is the capped copy.
@@ -240,32 +373,20 @@ def score_grasp(mesh: Any, result: Any, tip_a: Design, tip_b: Design, obj: str, 
     return stab, rob
 
 
-def merge_plans(run_dir: Path) -> Path:
-    """Concatenate the per-(object, pair) part files into ``plans``, ``plan_points``,
-    ``stability`` and ``robustness``."""
+def merge_plans(run_dir: Path, keys: list[str] | None = None) -> Path:
+    """Concatenate the part files of the given (object, pair) keys (default: all) into
+    ``plans``, ``plan_points``, ``stability`` and ``robustness``, each (object, pair) once."""
     parts = Path(run_dir) / "parts"
-    for table in ("plan_points", "stability", "robustness", "plans"):
-        files = sorted(parts.glob(f"{table}__*.parquet"))
-        tables = [store.read_table(parts, f.stem, schema=table) for f in files]
-        merged = (pa.concat_tables(tables) if tables
-                  else store.rows_table(table, []))
+    wanted = sorted(finished_plans(run_dir)) if keys is None else sorted(set(keys))
+    missing = [k for k in wanted if not (parts / f"plans__{k}.parquet").is_file()]
+    if missing:
+        raise TipforgeError(f"run {str(run_dir)!r} has no plan for {len(missing)} (object, pair)"
+                            f" keys, e.g. {missing[0]!r}")
+    for table in (*PLAN_TABLES[1:], PLAN_TABLES[0]):
+        tables = [store.read_table(parts, f"{table}__{k}", schema=table) for k in wanted]
+        merged = pa.concat_tables(tables) if tables else store.rows_table(table, [])
         path = store.write_table(run_dir, table, merged)
     return path
-
-
-def evaluate(run_dir: Path, benchmark: Catalog, params: EvaluateParams,
-             progress: Callable[[str], None] | None = None) -> Path:
-    """Plan every (benchmark object, fingertip pair) → ``plans``, ``plan_points``."""
-    designs = load_designs(run_dir)
-    pairs = list(params.pairs) if params.pairs else default_pairs(list(designs))
-    jobs = [(obj, pair) for obj in benchmark.objects for pair in pairs]
-    for k, (obj, pair) in enumerate(jobs):
-        row = plan_object(run_dir, obj, pair, params)
-        if progress is not None:
-            progress(f"{obj.name} × {pair_name(*pair)} ({k + 1}/{len(jobs)}): {row['status']}"
-                     + (f", {row['rms_mm']:.3f} mm RMS" if row["rms_mm"] is not None else "")
-                     + (f", {row['message']}" if row["message"] else ""))
-    return merge_plans(run_dir)
 
 
 def manifest(catalogs: dict[str, Catalog], params: dict[str, Any], timings: dict[str, float],
@@ -324,3 +445,142 @@ def stability_summary(run_dir: Path) -> list[str]:
         lines.append(f"{pair} beats flat-flat: break force on {wins}/{len(both)} objects, "
                      f"robustness on {rwins}/{len(rb)}")
     return lines or ["stability: no designed pair to compare with the flat pair"]
+
+
+# --- wiring helpers used by the flows ---------------------------------------------------------
+
+def training_objects(catalog: Catalog) -> list[CatalogObject]:
+    """The training objects that have example grasps, in catalog order."""
+    objects = [o for o in catalog.objects if o.grasps]
+    if not objects:
+        raise TipforgeError(f"training catalog {str(catalog.path)!r} has no object with example "
+                            f"grasps")
+    return objects
+
+
+def row_count(table_path: Path) -> int:
+    """Rows of a stored table (from its footer, without reading it)."""
+    return store.row_count(table_path)
+
+
+def fingertip_names(fingertips_path: Path) -> list[str]:
+    """The fingertips of a ``fingertips`` table, designed ones first, then flat."""
+    path = Path(fingertips_path)
+    return store.read_table(path.parent, path.stem, schema="fingertips").column(
+        "fingertip").to_pylist()
+
+
+def evaluate_params(seed: int = DEFAULT_SEED, iterations: int = 9, robustness_samples: int = 24,
+                    pairs: list[str] | None = None) -> EvaluateParams:
+    """:class:`EvaluateParams` from the flow's plain parameters; pairs as "I-II" strings."""
+    parsed = None
+    if pairs:
+        parsed = []
+        for p in pairs:
+            names = str(p).split("-")
+            if len(names) != 2 or not all(names):
+                raise TipforgeError(f"Expected fingertip pairs written A-B (e.g. I-II, "
+                                    f"flat-flat), got {p!r}")
+            parsed.append((names[0], names[1]))
+    if robustness_samples < 1:
+        raise TipforgeError(f"Expected robustness_samples >= 1, got {robustness_samples}")
+    return EvaluateParams(planner=PlannerParams(iterations=iterations),
+                          robustness_samples=robustness_samples, seed=seed,
+                          pairs=None if parsed is None else tuple(parsed))
+
+
+def evaluation_jobs(benchmark: Catalog, fingertips_path: Path, params: EvaluateParams
+                    ) -> list[tuple[CatalogObject, tuple[str, str]]]:
+    """Every (object, pair) to plan: the given pairs or every unordered pair of the designed
+    fingertips, with the flat pair always included as the baseline."""
+    names = fingertip_names(fingertips_path)
+    pairs = list(params.pairs) if params.pairs else default_pairs(names)
+    for pair in pairs:
+        for tip in pair:
+            if tip not in names:
+                raise TipforgeError(f"fingertip {tip!r} of pair {pair_name(*pair)} is not in "
+                                    f"the run's designs ({', '.join(names)})")
+    if ("flat", "flat") not in pairs:
+        pairs.append(("flat", "flat"))
+    if not benchmark.objects:
+        raise TipforgeError(f"benchmark catalog {str(benchmark.path)!r} has no objects")
+    return [(obj, pair) for obj in benchmark.objects for pair in pairs]
+
+
+def plan_message(obj: str, pair: tuple[str, str], tables: dict[str, pa.Table]) -> str:
+    """One line on a finished plan for progress output."""
+    row = tables["plans"].to_pylist()[0]
+    text = f"{obj} × {pair_name(*pair)}: {row['status']}"
+    if row["rms_mm"] is not None:
+        text += f", {row['rms_mm']:.3f} mm RMS"
+    if row["message"]:
+        text += f", {row['message']}"
+    return text
+
+
+def evaluation_summary(run_dir: Path) -> dict[str, Any]:
+    """Counts of the run's plans, the first failure and per-pair figures (for artifacts)."""
+    plans = store.read_table(run_dir, "plans").to_pandas()
+    stab = store.read_table(run_dir, "stability").to_pandas()
+    force = paper_break_force(stab) if not stab.empty else None
+    failed = plans[plans.status == "failed"]
+    rows = []
+    for pair, group in plans.groupby("pair", sort=False):
+        ok = group[group.status == "ok"]
+        f = (force[pair].dropna() if force is not None and pair in force.columns else None)
+        rows.append({
+            "pair": pair, "plans": len(group), "feasible": len(ok),
+            "failed": int((group.status == "failed").sum()),
+            "mean_rms_mm": round(float(ok.rms_mm.mean()), 4) if len(ok) else None,
+            "median_break_force_n": (round(float(f.median()), 2)
+                                     if f is not None and len(f) else None),
+        })
+    return {
+        "plans": len(plans), "feasible": int((plans.status == "ok").sum()),
+        "failed": len(failed),
+        "failure": (f"{len(failed)} of {len(plans)} plans failed; first: "
+                    f"{failed.iloc[0]['message']}" if len(failed) else ""),
+        "pairs": rows,
+    }
+
+
+def design_summary(run_dir: Path) -> list[dict[str, Any]]:
+    """Per fingertip: its primitive's areas and the mean RMS residual, designed and flat."""
+    res = store.read_table(run_dir, "design_residuals").to_pandas()
+    rows = []
+    for (prim, tip), group in res[res.fingertip != "flat"].groupby(["primitive", "fingertip"]):
+        flat_rms = res[(res.primitive == prim) & (res.fingertip == "flat")].rms_mm
+        rows.append({"fingertip": tip, "primitive": int(prim), "areas": len(group),
+                     "designed_rms_mm": round(float(group.rms_mm.mean()), 4),
+                     "flat_rms_mm": round(float(flat_rms.mean()), 4)})
+    return rows
+
+
+def start_run(training: str | None, benchmark: str | None, runs_root: str | Path,
+              run_dir: str | Path | None, parameters: dict[str, Any]) -> dict[str, Any]:
+    """Check both catalogs, create the run directory (unless given) and write its manifest with
+    status "running": every parameter (defaults expanded), seed, versions, catalog digests.
+    Returns the run directory and the catalogs' paths."""
+    from tipforge.catalog import load_catalog, shipped_catalog
+
+    paths = {"training": Path(training) if training else shipped_catalog("training"),
+             "benchmark": Path(benchmark) if benchmark else shipped_catalog("benchmark")}
+    catalogs = {k: load_catalog(p) for k, p in paths.items()}
+    d, e = parameters.get("design", {}), parameters.get("evaluate", {})
+    expanded = {**parameters,
+                "design": DesignParams(**d).as_dict(),
+                "evaluate": evaluate_params(**e).as_dict()}
+    run = store.resolve_root(run_dir) if run_dir else new_run_dir(runs_root)
+    run.mkdir(parents=True, exist_ok=True)
+    store.write_manifest(run, {**manifest(catalogs, expanded, {}, []), "run_id": run.name,
+                               "status": "running", "message": ""})
+    return {"run_dir": run, **{k: str(p) for k, p in paths.items()}}
+
+
+def finish_run(run_dir: Path, status: str, message: str, timings: dict[str, float]) -> Path:
+    """Record the run's outcome ("completed" or "failed"), message and stage timings."""
+    current = store.read_manifest(run_dir)
+    return store.write_manifest(run_dir, {**current, "status": status, "message": message,
+                                          "timings_s": timings,
+                                          "finished": datetime.now(UTC).isoformat(
+                                              timespec="seconds")})

@@ -136,10 +136,12 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("scored", pa.list_(pa.int64()), False),
         ("seconds", pa.float64(), False),
         ("seed", pa.int64(), False),
+        ("run_id", pa.string(), False),
         doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
             "(no candidate met eq. 11) or 'failed' (message says why); swapped means tip_a is "
             "on c2; rms_mm is √(cost/2), the mean RMS height error per finger; per-level "
-            "counts of Algorithm 2 as lists.",
+            "counts of Algorithm 2 as lists; run_id names the run that computed the row (a "
+            "re-run that reused it keeps the original's).",
     ),
     "stability": _schema(
         ("object", pa.string(), False),
@@ -486,3 +488,31 @@ def plan_points_rows(obj: str, pair: str, plan: Any) -> list[dict[str, Any]]:
             rows.append({"object": obj, "pair": pair, "level": level + 1,
                          "point": [float(v) for v in p]})
     return rows
+
+
+def row_count(path: str | Path) -> int:
+    """Rows of a stored table, read from its Parquet footer."""
+    p = Path(path)
+    if not p.is_file():
+        raise StoreError(f"no table {str(p)!r}")
+    return int(pq.ParquetFile(p).metadata.num_rows)
+
+
+def resolve_root(root: str | Path) -> Path:
+    """A run root given as a path or a ``file://`` URL, as a local path.
+
+    Other fsspec/pyarrow file-system URLs (``s3://``, ``gs://``, ...) are not supported yet:
+    the atomic-rename guarantee of :func:`write_table` is a local-file-system one. They raise a
+    :class:`StoreError` naming the scheme rather than writing somewhere unexpected."""
+    text = str(root)
+    if "://" not in text:
+        return Path(text)
+    import fsspec.core
+    from fsspec.implementations.local import LocalFileSystem
+
+    fs, path = fsspec.core.url_to_fs(text)
+    if not isinstance(fs, LocalFileSystem):
+        scheme = text.split("://", 1)[0]
+        raise StoreError(f"run root {text!r}: the {scheme}:// file system is not supported yet "
+                         f"(only local paths and file:// URLs)")
+    return Path(path)

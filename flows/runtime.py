@@ -1,0 +1,67 @@
+"""Running flows from the command line: a quiet console and a clean exit.
+
+Prefect's ephemeral API server runs in a subprocess of the command; when the command exits it
+is stopped. Its task-run recorder writes the events of the last task runs in a final flush,
+and a server stopped during that flush logs ERROR tracebacks ("Error flushing events",
+CancelledError) although nothing is wrong with the run. :func:`settle` removes the cause: it
+sends the client's pending events and waits until the server has recorded every task run of
+the flow run as final, so the recorder has nothing left to flush when the server stops.
+"""
+
+from __future__ import annotations
+
+import time
+from uuid import UUID
+
+#: Longest wait for the server to record the last task runs; past it the command exits anyway
+#: (the run's own results are already stored).
+SETTLE_TIMEOUT_S = 30.0
+#: Polls of the task-run count that must agree before it is taken as complete.
+SETTLE_STABLE_POLLS = 3
+SETTLE_POLL_S = 0.25
+
+
+def _flow_run_tree(client: object, root: UUID) -> list[UUID]:
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterParentFlowRunId
+
+    ids, frontier = [root], [root]
+    while frontier:
+        children = client.read_flow_runs(  # type: ignore[attr-defined]
+            flow_run_filter=FlowRunFilter(parent_flow_run_id=FlowRunFilterParentFlowRunId(
+                any_=frontier)))
+        frontier = [c.id for c in children if c.id not in ids]
+        ids.extend(frontier)
+    return ids
+
+
+def settle(flow_run_id: UUID | None) -> bool:
+    """Wait until the API has recorded every task run of ``flow_run_id`` and its subflows in a
+    final state; True when it did within :data:`SETTLE_TIMEOUT_S`."""
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import TaskRunFilter, TaskRunFilterFlowRunId
+    from prefect.events.worker import EventsWorker
+
+    EventsWorker.drain_all()
+    if flow_run_id is None:
+        return True
+    deadline = time.monotonic() + SETTLE_TIMEOUT_S
+    with get_client(sync_client=True) as client:
+        ids = _flow_run_tree(client, flow_run_id)
+        counts: list[int] = []
+        while time.monotonic() < deadline:
+            runs, offset = [], 0
+            while True:
+                page = client.read_task_runs(
+                    task_run_filter=TaskRunFilter(flow_run_id=TaskRunFilterFlowRunId(any_=ids)),
+                    limit=200, offset=offset)
+                runs.extend(page)
+                offset += len(page)
+                if len(page) < 200:
+                    break
+            pending = [r for r in runs if r.state is None or not r.state.is_final()]
+            counts.append(len(runs))
+            if not pending and len(counts) >= SETTLE_STABLE_POLLS and len(
+                    set(counts[-SETTLE_STABLE_POLLS:])) == 1:
+                return True
+            time.sleep(SETTLE_POLL_S)
+    return False
