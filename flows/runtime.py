@@ -65,3 +65,4 @@ def settle(flow_run_id: UUID | None) -> bool:
                 return True
             time.sleep(SETTLE_POLL_S)
     return False
+

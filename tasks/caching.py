@@ -10,6 +10,8 @@ shared file system), so a re-run, or a run started again after a crash, reuses f
 from __future__ import annotations
 
 import inspect
+import sys
+from pathlib import Path
 from typing import Any
 
 from prefect.context import TaskRunContext
@@ -20,11 +22,25 @@ from tipforge.provenance import code_digest, input_digest
 UNKEYED = frozenset({"run_id"})
 
 
+def task_source(fn: Any) -> str:
+    """The source of a task's function; where the interpreter has none (a function shipped to a
+    worker process by value), its module file, or as a last resort its byte code."""
+    try:
+        return inspect.getsource(fn)
+    except (OSError, TypeError):
+        module = sys.modules.get(getattr(fn, "__module__", ""), None)
+        path = getattr(module, "__file__", None)
+        if path and Path(path).is_file():
+            return Path(path).read_text(encoding="utf-8")
+        code = fn.__code__
+        return repr((code.co_code, code.co_consts, code.co_names))
+
+
 def content_key(context: TaskRunContext, parameters: dict[str, Any]) -> str:
     """``<task name>-<sha256 of task source, package source and keyed inputs>``."""
-    fn = context.task.fn
     keyed = {k: v for k, v in parameters.items() if k not in UNKEYED}
-    return f"{context.task.name}-{input_digest(inspect.getsource(fn), code_digest(), keyed)}"
+    digest = input_digest(task_source(context.task.fn), code_digest(), keyed)
+    return f"{context.task.name}-{digest}"
 
 
 #: Options shared by the compute tasks: deterministic, so no retries (a failure is the input's

@@ -4,7 +4,10 @@ the project (the Makefile sets the same for `make run`)."""
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -31,3 +34,120 @@ needs_shared_meshes = pytest.mark.skipif(
     not shared_meshes_available() and not os.environ.get("CI"),
     reason="../shared/meshes is not beside this checkout",
 )
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_http(url: str, timeout: float, proc: Any = None) -> None:
+    """Wait until ``url`` answers 200 (or the process ``proc`` died)."""
+    import time
+    import urllib.request
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"{proc.args} exited with {proc.returncode}")
+        try:
+            with urllib.request.urlopen(url, timeout=2) as r:
+                if r.status == 200:
+                    return
+        except OSError:
+            pass
+        time.sleep(0.5)
+    raise TimeoutError(f"{url} did not answer within {timeout} s")
+
+
+#: The test suite's own Prefect home: migrated on the first run (about 30 s on a fresh
+#: machine), then reused; apart from the project's .prefect so `make run` never shares it.
+TEST_PREFECT_HOME = ROOT / ".prefect-test"
+
+
+@pytest.fixture(scope="session")
+def prefect_api(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]]:
+    """One real Prefect server on 127.0.0.1 for the whole session (faster than an ephemeral
+    server per process), a fresh result store (nothing is reused from an earlier session),
+    and the environment a subprocess needs to use both. Yields that environment."""
+    import subprocess
+    import sys
+
+    if "prefect" in sys.modules:  # settings are read when prefect is imported
+        pytest.fail("prefect was imported before the prefect_api fixture set its settings")
+    port = free_port()
+    env = {
+        "PREFECT_HOME": str(TEST_PREFECT_HOME),
+        "PREFECT_API_URL": f"http://127.0.0.1:{port}/api",
+        "PREFECT_LOCAL_STORAGE_PATH": str(tmp_path_factory.mktemp("prefect-results")),
+        "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+        "DO_NOT_TRACK": "1",
+        "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
+        "PREFECT_LOGGING_HANDLERS_CONSOLE_CLASS": "flows.logs.ConsoleHandler",
+    }
+    log = open(tmp_path_factory.mktemp("prefect-server") / "server.log", "w")  # noqa: SIM115
+    server = subprocess.Popen(
+        [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host",
+         "127.0.0.1", "--port", str(port)],
+        env={**os.environ, **env, "PREFECT_API_URL": ""}, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        wait_http(f"http://127.0.0.1:{port}/api/health", 240, server)
+        os.environ.update(env)
+        yield {**os.environ}
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            server.kill()
+        log.close()
+
+
+EVIL = "<img src=x onerror=alert(1)>"
+
+#: The benchmark of the shared pipeline run: an object whose name is markup (the report must
+#: show it as text), a capsule, and a broken scan that must fail its own plans only.
+SMALL_BENCHMARK = f"""
+catalog: small
+objects:
+  - name: "{EVIL}"
+    description: "an object whose name is markup: it must show as text"
+    shape: {{type: prism, radius: 0.025, height: 0.06, sides: 6}}
+  - name: pill
+    shape: {{type: capsule, radius: 0.018, height: 0.04}}
+  - name: broken-scan
+    mesh: {{path: broken.stl}}
+"""
+
+
+@dataclass(frozen=True)
+class PipelineRun:
+    run_dir: Path
+    runs_root: Path
+    benchmark: Path
+    output: str
+    exit_code: int
+
+
+@pytest.fixture(scope="session")
+def pipeline_run(prefect_api: dict[str, str],
+                 tmp_path_factory: pytest.TempPathFactory) -> PipelineRun:
+    """`tipforge run` on the shipped training catalog and the small benchmark, into a run root
+    given as a file:// URL, run once for the session."""
+    from typer.testing import CliRunner
+
+    from tipforge.cli import app
+
+    base = tmp_path_factory.mktemp("pipeline")
+    (base / "cat").mkdir()
+    (base / "cat" / "small.yaml").write_text(SMALL_BENCHMARK)
+    (base / "cat" / "broken.stl").write_text("solid nothing\nendsolid nothing\n")
+    runs = base / "runs"
+    result = CliRunner().invoke(app, ["run", "--runs-root", runs.as_uri(), "--benchmark",
+                                      str(base / "cat" / "small.yaml")])
+    (run,) = list(runs.glob("run-*"))
+    return PipelineRun(run_dir=run, runs_root=runs, benchmark=base / "cat" / "small.yaml",
+                       output=result.output, exit_code=result.exit_code)

@@ -2,35 +2,24 @@ from __future__ import annotations
 
 from typer.testing import CliRunner
 
+from tests.conftest import PipelineRun
 from tipforge import store
 from tipforge.cli import app
 
 runner = CliRunner()
 
 
-SMALL_BENCHMARK = """
-catalog: small
-objects:
-  - name: hexagon
-    shape: {type: prism, radius: 0.025, height: 0.06, sides: 6}
-  - name: pill
-    shape: {type: capsule, radius: 0.018, height: 0.04}
-  - name: broken
-    mesh: {path: broken.stl}
-"""
-
-
-def test_run_writes_areas_and_differences(tmp_path):
-    cat = tmp_path / "cat"
-    cat.mkdir()
-    (cat / "small.yaml").write_text(SMALL_BENCHMARK)
-    (cat / "broken.stl").write_text("not a mesh at all")
-    runs = tmp_path / "runs"
-    result = runner.invoke(app, ["run", "--runs-root", str(runs), "--benchmark",
-                                 str(cat / "small.yaml")])
-    assert result.exit_code == 0, result.output
-    (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
-    assert (runs / "index.html").is_file()
+def test_run_writes_every_table(pipeline_run: PipelineRun):
+    result, run_dir = pipeline_run, pipeline_run.run_dir
+    # the broken scan fails its own plans: the run says so in one line and exits 1
+    assert result.exit_code == 1, result.output
+    assert "Traceback" not in result.output  # bad input in one line, no traceback
+    errors = [line for line in result.output.splitlines() if "ERROR" in line]
+    assert errors and all("'broken-scan'" in line for line in errors)
+    assert result.output.strip().splitlines()[-1].startswith(
+        "tipforge: error: run finished with failures: 7 of 21 plans failed; first: object "
+        "'broken-scan'")
+    assert (pipeline_run.runs_root / "index.html").is_file()
     assert f"output: {run_dir}" in result.output
     areas = store.read_table(run_dir, "contact_areas")
     diffs = store.read_table(run_dir, "differences")
@@ -49,9 +38,10 @@ def test_run_writes_areas_and_differences(tmp_path):
         assert (run_dir / "fingertips" / f"{name}.3mf").is_file()
     plans = store.read_table(run_dir, "plans").to_pandas()
     assert len(plans) == 3 * 7  # every object × (6 designed pairs + flat)
-    assert set(plans[plans.object == "broken"].status) == {"failed"}
-    assert "object 'broken'" in plans[plans.object == "broken"].message.iloc[0]
-    good = plans[plans.object != "broken"]
+    broken = plans[plans.object == "broken-scan"]
+    assert set(broken.status) == {"failed"}
+    assert all(m.startswith("object 'broken-scan'") for m in broken.message)
+    good = plans[plans.object != "broken-scan"]
     assert (good.status == "ok").all()
     assert store.read_table(run_dir, "plan_points").num_rows > 0
     stab = store.read_table(run_dir, "stability").to_pandas()
@@ -76,8 +66,9 @@ def test_catalog_check_and_bad_catalog(tmp_path):
 
 
 def test_help_everywhere():
-    for args in (["--help"], ["run", "--help"], ["catalog", "--help"],
-                 ["catalog", "check", "--help"]):
+    for args in (["--help"], ["run", "--help"], ["design", "--help"], ["evaluate", "--help"],
+                 ["report", "--help"], ["export", "--help"], ["serve", "--help"],
+                 ["catalog", "--help"], ["catalog", "check", "--help"]):
         result = runner.invoke(app, args)
         assert result.exit_code == 0 and "Usage" in result.output
 

@@ -12,38 +12,18 @@ from typer.testing import CliRunner
 
 from reports import build_index, build_report
 from reports.build import BUILD_MARK
+from tests.conftest import EVIL, PipelineRun
 from tipforge.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / ".test-output"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-EVIL = "<img src=x onerror=alert(1)>"
-
-CATALOG = f"""
-catalog: report-test
-objects:
-  - name: "{EVIL}"
-    description: "an object whose name is markup: it must show as text"
-    shape: {{type: prism, radius: 0.025, height: 0.06, sides: 6}}
-  - name: pill
-    shape: {{type: capsule, radius: 0.018, height: 0.04}}
-  - name: broken-scan
-    mesh: {{path: broken.stl}}
-"""
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("report")
-    (base / "cat").mkdir()
-    (base / "cat" / "bench.yaml").write_text(CATALOG)
-    (base / "cat" / "broken.stl").write_text("solid nothing\nendsolid nothing\n")
-    result = CliRunner().invoke(app, ["run", "--runs-root", str(base / "runs"), "--benchmark",
-                                      str(base / "cat" / "bench.yaml")])
-    assert result.exit_code == 0, result.output
-    (run,) = list((base / "runs").glob("run-*"))
-    assert f"report: {run / 'report.html'}" in result.output
-    return run
+def run_dir(pipeline_run: PipelineRun) -> Path:
+    assert f"report: {pipeline_run.run_dir / 'report.html'}" in pipeline_run.output
+    return pipeline_run.run_dir
 
 
 def strip_build_time(html: str) -> str:

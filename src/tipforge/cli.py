@@ -35,6 +35,8 @@ PREFECT_DEFAULTS = {
     "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
     # the console shows tipforge's progress; Prefect's INFO lines still reach the API (the UI)
     "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
+    # bad input (a TipforgeError) in one line on the console, bugs with their traceback
+    "PREFECT_LOGGING_HANDLERS_CONSOLE_CLASS": "flows.logs.ConsoleHandler",
     # the task-run recorder writes events in batches every half second instead of one by one
     # every 5 s, so it keeps up with hundreds of short tasks and settles quickly at exit
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "100",
