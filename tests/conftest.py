@@ -88,7 +88,7 @@ def prefect_api(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, 
         "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
         "PREFECT_LOGGING_HANDLERS_CONSOLE_CLASS": "flows.logs.ConsoleHandler",
     }
-    log = open(tmp_path_factory.mktemp("prefect-server") / "server.log", "w")  # noqa: SIM115
+    log = open(tmp_path_factory.mktemp("prefect-server") / "server.log", "w")
     server = subprocess.Popen(
         [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host",
          "127.0.0.1", "--port", str(port)],

@@ -101,18 +101,11 @@ def _run_flow(call: Callable[[], Any]) -> Any:
     return state
 
 
-def _print_run(run_dir: Path) -> None:
+def _print_run(run_dir: Path, design: bool = True) -> None:
     from tipforge import stages, store
 
-    n = store.read_table(run_dir, "contact_areas").num_rows
-    typer.echo(f"  {n} contact areas, difference matrix {n} × {n}")
-    chosen = next(r for r in store.read_table(run_dir, "elbow").to_pylist() if r["chosen"])
-    typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
-               f"({'proven optimal' if chosen['optimal'] else chosen['status']})")
-    for r in stages.design_summary(run_dir):
-        typer.echo(f"  fingertip {r['fingertip']}: {r['areas']} areas, RMS residual "
-                   f"{r['designed_rms_mm']:.3f} mm (flat: {r['flat_rms_mm']:.3f} mm)")
-    typer.echo(f"  printable STL/3MF: {run_dir / 'fingertips'}")
+    if design:
+        _print_design(run_dir)
     if not (run_dir / "plans.parquet").is_file():
         return
     summary = stages.evaluation_summary(run_dir)
@@ -125,6 +118,20 @@ def _print_run(run_dir: Path) -> None:
         typer.echo(f"  {r['pair']:<10} planner residual {rms}, median break force {force}")
     for line in stages.stability_summary(run_dir):
         typer.echo(f"  {line}")
+
+
+def _print_design(run_dir: Path) -> None:
+    from tipforge import stages, store
+
+    n = store.read_table(run_dir, "contact_areas").num_rows
+    typer.echo(f"  {n} contact areas, difference matrix {n} × {n}")
+    chosen = next(r for r in store.read_table(run_dir, "elbow").to_pylist() if r["chosen"])
+    typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
+               f"({'proven optimal' if chosen['optimal'] else chosen['status']})")
+    for r in stages.design_summary(run_dir):
+        typer.echo(f"  fingertip {r['fingertip']}: {r['areas']} areas, RMS residual "
+                   f"{r['designed_rms_mm']:.3f} mm (flat: {r['flat_rms_mm']:.3f} mm)")
+    typer.echo(f"  printable STL/3MF: {run_dir / 'fingertips'}")
 
 
 def _finish(state: Any, what: str) -> Any:
@@ -271,7 +278,7 @@ def evaluate(
         store.write_manifest(run_dir, {**manifest, "parameters": params})
         stages.finish_run(run_dir, "failed" if state.is_failed() else "completed",
                           state.message or "", manifest.get("timings_s", {}))
-        _print_run(run_dir)
+        _print_run(run_dir, design=False)
         typer.echo(f"report: {_build_report(run_dir)}")
         if state.is_failed():
             _fail(f"evaluate finished with failures: {state.message}", code=1)

@@ -507,12 +507,11 @@ def resolve_root(root: str | Path) -> Path:
     text = str(root)
     if "://" not in text:
         return Path(text)
-    import fsspec.core
+    from fsspec.core import split_protocol
     from fsspec.implementations.local import LocalFileSystem
 
-    fs, path = fsspec.core.url_to_fs(text)
-    if not isinstance(fs, LocalFileSystem):
-        scheme = text.split("://", 1)[0]
+    scheme, _ = split_protocol(text)
+    if scheme not in LocalFileSystem.protocol:  # ("file", "local")
         raise StoreError(f"run root {text!r}: the {scheme}:// file system is not supported yet "
                          f"(only local paths and file:// URLs)")
-    return Path(path)
+    return Path(LocalFileSystem._strip_protocol(text))

@@ -1,0 +1,346 @@
+"""The Prefect pipeline as its users run it: cached re-runs, a run killed and started again,
+one bad object, a real Dask cluster, scheduled deployments on a real Prefect server."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from typer.testing import CliRunner
+
+from tests.conftest import ROOT, PipelineRun, free_port
+from tipforge import stages, store
+from tipforge.cli import app
+from tipforge.provenance import input_digest
+
+TIPFORGE = str(Path(sys.executable).parent / "tipforge")
+GOOD_BENCHMARK = """
+catalog: good
+objects:
+  - name: hexagon
+    shape: {type: prism, radius: 0.025, height: 0.06, sides: 6}
+  - name: pill
+    shape: {type: capsule, radius: 0.018, height: 0.04}
+"""
+
+
+def designed_run(pipeline_run: PipelineRun, tmp_path: Path) -> Path:
+    """A new run directory holding the session run's designs (what `tipforge design` makes)."""
+    run = tmp_path / "runs" / "run-designed"
+    run.mkdir(parents=True)
+    for name in ("fingertips.parquet", "manifest.json"):
+        shutil.copy(pipeline_run.run_dir / name, run / name)
+    return run
+
+
+def flow_runs(flow_name: str, run_dir: Path) -> list[Any]:
+    """Flow runs of ``flow_name`` on ``run_dir``, newest first."""
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import FlowFilter, FlowFilterName
+    from prefect.client.schemas.sorting import FlowRunSort
+
+    with get_client(sync_client=True) as client:
+        runs = client.read_flow_runs(flow_filter=FlowFilter(name=FlowFilterName(any_=[flow_name])),
+                                     sort=FlowRunSort.START_TIME_DESC, limit=200)
+    return [r for r in runs if str(r.parameters.get("run_dir")) == str(run_dir)]
+
+
+def task_states(flow_run_id: Any, prefix: str) -> list[str]:
+    """States of the flow run's task runs whose name starts with ``prefix``."""
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import (
+        TaskRunFilter,
+        TaskRunFilterFlowRunId,
+        TaskRunFilterName,
+    )
+
+    with get_client(sync_client=True) as client:
+        runs = client.read_task_runs(task_run_filter=TaskRunFilter(
+            flow_run_id=TaskRunFilterFlowRunId(any_=[flow_run_id]),
+            name=TaskRunFilterName(like_=prefix)), limit=200)  # like_ matches anywhere
+    return [r.state.name for r in runs if r.state is not None and r.name.startswith(prefix)]
+
+
+def check_plan_tables(run: Path, jobs: int) -> Any:
+    """Every plan table passes its schema check and holds each (object, pair) exactly once."""
+    tables = {t: store.check_table(t, store.read_table(run, t)) for t in stages.PLAN_TABLES}
+    plans = tables["plans"].to_pandas()
+    assert len(plans) == jobs
+    assert not plans.duplicated(["object", "pair"]).any()
+    rob = tables["robustness"].to_pandas()
+    assert not rob.duplicated(["object", "pair"]).any()
+    assert len(rob) == int((plans.status == "ok").sum())
+    return plans
+
+
+# --- the pipeline run of the session ---------------------------------------------------------
+
+def test_cached_rerun_reuses_every_finished_plan(pipeline_run: PipelineRun):
+    first = pipeline_run.run_dir
+    again = CliRunner().invoke(app, ["run", "--runs-root", str(pipeline_run.runs_root),
+                                     "--benchmark", str(pipeline_run.benchmark)])
+    assert again.exit_code == 1, again.output  # the broken scan still fails
+    (second,) = [r for r in pipeline_run.runs_root.glob("run-*") if r != first]
+    a = store.read_table(first, "plans").to_pandas().sort_values(["object", "pair"])
+    b = store.read_table(second, "plans").to_pandas().sort_values(["object", "pair"])
+    ok = b.status == "ok"
+    assert ok.sum() == 14
+    # finished plans come from the cache: computed by the first run, identical rows
+    assert set(b[ok].run_id) == {first.name}
+    assert set(b[~ok].run_id) == {second.name}  # failures are not cached: tried again
+    cols = [c for c in a.columns if c != "run_id"]
+    assert a[cols].reset_index(drop=True).equals(b[cols].reset_index(drop=True))
+    for name in ("contact_areas", "differences", "elbow", "primitives", "fingertips"):
+        assert store.read_table(first, name).equals(store.read_table(second, name)), name
+    (evaluated,) = flow_runs("evaluate", second)[:1]
+    states = task_states(evaluated.id, "plan-")
+    assert states.count("Cached") == 14 and states.count("Failed") == 7
+
+
+def test_failed_object_fails_its_own_plans_and_the_flow_says_so(pipeline_run: PipelineRun):
+    run = pipeline_run.run_dir
+    plans = check_plan_tables(run, 21)
+    assert set(plans[plans.object == "broken-scan"].status) == {"failed"}
+    assert (plans[plans.object != "broken-scan"].status == "ok").all()
+    (evaluated,) = flow_runs("evaluate", run)[:1]
+    assert evaluated.state.is_failed()
+    assert evaluated.state.message.startswith("7 of 21 plans failed; first: object "
+                                              "'broken-scan'")
+    (pipeline,) = [r for r in flow_runs("pipeline", run)][:1]
+    assert pipeline.state.is_failed()
+    manifest = store.read_manifest(run)
+    assert manifest["status"] == "failed" and "7 of 21" in manifest["message"]
+    assert set(manifest["timings_s"]) >= {"design", "evaluate", "report"}
+
+
+def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: PipelineRun):
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
+
+    with get_client(sync_client=True) as client:
+        table = client.read_artifacts(artifact_filter=ArtifactFilter(
+            key=ArtifactFilterKey(any_=["residual-summary"])), limit=1)
+        link = client.read_artifacts(artifact_filter=ArtifactFilter(
+            key=ArtifactFilterKey(any_=["report"])), limit=1)
+    rows = json.loads(table[0].data) if isinstance(table[0].data, str) else table[0].data
+    assert {r["pair"] for r in rows} >= {"I-I", "flat-flat"}
+    assert all(r["plans"] == 3 and r["failed"] == 1 for r in rows)
+    assert "report.html" in str(link[0].data)
+
+
+# --- resumable: a run killed with SIGKILL and started again ------------------------------------
+
+def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
+        pipeline_run: PipelineRun, prefect_api: dict[str, str], tmp_path: Path):
+    run = designed_run(pipeline_run, tmp_path)
+    cmd = [TIPFORGE, "evaluate", str(run), "--pair", "I-II", "--seed", "11"]
+    jobs = 10 * 2  # shipped benchmark × (I-II, flat-flat)
+    log = open(tmp_path / "first.log", "w")
+    first = subprocess.Popen(cmd, env=prefect_api, stdout=log, stderr=subprocess.STDOUT,
+                             start_new_session=True, cwd=ROOT)
+    deadline = time.monotonic() + 300
+    while len(stages.finished_plans(run)) < 4:
+        assert first.poll() is None, (tmp_path / "first.log").read_text()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    os.killpg(first.pid, signal.SIGKILL)
+    first.wait()
+    log.close()
+    done_at_kill = len(stages.finished_plans(run))
+    assert 4 <= done_at_kill < jobs
+    assert not (run / "plans.parquet").exists()
+
+    second = subprocess.run(cmd, env=prefect_api, capture_output=True, text=True, cwd=ROOT,
+                            timeout=600)
+    assert second.returncode == 0, second.stdout + second.stderr
+    assert "Traceback" not in second.stdout + second.stderr
+    assert "ERROR" not in second.stdout + second.stderr
+    plans = check_plan_tables(run, jobs)
+    assert set(plans.status) <= {"ok", "infeasible"}  # a cone and a ring are infeasible at 9
+    (resumed,) = flow_runs("evaluate", run)[:1]
+    states = task_states(resumed.id, "plan-")
+    assert len(states) == jobs
+    # every plan finished before the kill is reused; only the missing ones are planned
+    assert states.count("Cached") >= done_at_kill
+    assert states.count("Completed") == jobs - states.count("Cached") > 0
+
+
+# --- scale out: a real Dask scheduler and two workers -----------------------------------------
+
+@pytest.fixture
+def dask_cluster(prefect_api: dict[str, str], tmp_path: Path) -> Any:
+    port = free_port()
+    bin_dir = Path(sys.executable).parent
+    address = f"tcp://127.0.0.1:{port}"
+    logs = open(tmp_path / "dask.log", "w")
+    procs = [subprocess.Popen([str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard"], env=prefect_api,
+                              stdout=logs, stderr=subprocess.STDOUT, cwd=ROOT)]
+    from distributed import Client
+
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                [str(bin_dir / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+                 "--host", "127.0.0.1", "--no-dashboard"], env=prefect_api, stdout=logs,
+                stderr=subprocess.STDOUT, cwd=ROOT))
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+            yield address, client
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        logs.close()
+
+
+def test_evaluate_on_a_dask_cluster(pipeline_run: PipelineRun, dask_cluster: Any,
+                                    prefect_api: dict[str, str], tmp_path: Path):
+    address, client = dask_cluster
+    run = designed_run(pipeline_run, tmp_path)
+    bench = tmp_path / "good.yaml"
+    bench.write_text(GOOD_BENCHMARK)
+    result = subprocess.run([TIPFORGE, "evaluate", str(run), "--benchmark", str(bench),
+                             "--pair", "I-II", "--pair", "II-III", "--seed", "23",
+                             "--runner", "dask", "--dask-address", address],
+                            env=prefect_api, capture_output=True, text=True, cwd=ROOT,
+                            timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    plans = check_plan_tables(run, 2 * 3)
+    assert (plans.status == "ok").all() and set(plans.run_id) == {run.name}
+    # the plans ran on the cluster's two workers, not in the command's process
+    executed = client.run(lambda dask_worker: dask_worker.state.executed_count)
+    assert len(executed) == 2 and sum(executed.values()) >= 6, executed
+
+
+# --- scheduled runs: deployments served against a real Prefect server ------------------------
+
+def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, str],
+                                                      tmp_path: Path):
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import DeploymentFilter, DeploymentFilterId
+
+    bench = tmp_path / "good.yaml"
+    bench.write_text(GOOD_BENCHMARK)
+    runs = tmp_path / "served"
+    log = open(tmp_path / "serve.log", "w")
+    served = subprocess.Popen([TIPFORGE, "serve", "--cron", "0 3 * * *", "--benchmark",
+                               str(bench), "--runs-root", str(runs)], env=prefect_api,
+                              stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
+                              start_new_session=True)
+    try:
+        with get_client(sync_client=True) as client:
+            deadline = time.monotonic() + 120
+            while True:
+                assert served.poll() is None, (tmp_path / "serve.log").read_text()
+                try:
+                    deployment = client.read_deployment_by_name("pipeline/tipforge")
+                    client.read_deployment_by_name("evaluate/tipforge")
+                    break
+                except Exception:
+                    assert time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
+                    time.sleep(0.5)
+            assert [s.schedule.cron for s in deployment.schedules] == ["0 3 * * *"]
+            started = subprocess.run(
+                [str(Path(sys.executable).parent / "prefect"), "deployment", "run",
+                 "pipeline/tipforge", "--params", json.dumps({"pairs": ["I-II"]})],
+                env=prefect_api, capture_output=True, text=True, timeout=120)
+            assert started.returncode == 0, started.stdout + started.stderr
+            deadline = time.monotonic() + 600
+            while True:
+                (flow_run,) = client.read_flow_runs(deployment_filter=DeploymentFilter(
+                    id=DeploymentFilterId(any_=[deployment.id])), limit=1)
+                if flow_run.state is not None and flow_run.state.is_final():
+                    break
+                assert time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
+                time.sleep(1)
+            assert flow_run.state.is_completed(), (flow_run.state,
+                                                   (tmp_path / "serve.log").read_text())
+    finally:
+        os.killpg(served.pid, signal.SIGINT)
+        try:
+            served.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(served.pid, signal.SIGKILL)
+        log.close()
+    (run,) = list(runs.glob("run-*"))
+    plans = check_plan_tables(run, 2 * 2)
+    assert (plans.status == "ok").all()
+    assert (run / "report.html").is_file()
+    assert store.read_manifest(run)["status"] == "completed"
+
+
+# --- the wiring's own logic -------------------------------------------------------------------
+
+def test_difference_blocks_cover_the_upper_triangle_once(rng):
+    from tipforge.contact import difference_matrix, difference_pairs
+
+    for n in (1, 2, 12, 201, 450):
+        blocks = stages.difference_blocks(n, pairs_per_block=5000)
+        rows = np.concatenate([np.arange(a, b) for a, b in blocks])
+        assert np.array_equal(rows, np.arange(n))
+    areas = [rng.normal(size=(int(rng.integers(40, 80)), 3)) * 1e-3 for _ in range(9)]
+    pairs = np.stack(np.triu_indices(9, k=1), axis=1)
+
+    g = difference_pairs(areas, pairs)
+    block = pa.table({"i": pa.array(pairs[:, 0], pa.int32()),
+                      "j": pa.array(pairs[:, 1], pa.int32()), "gamma": g})
+    merged = store.gamma_from_table(stages.merge_difference_blocks([block], 9), 9)
+    assert np.allclose(merged, difference_matrix(areas), rtol=0, atol=0)
+
+
+def test_cache_keys_follow_content_not_names(tmp_path: Path):
+    a, b = tmp_path / "a.stl", tmp_path / "b.stl"
+    a.write_text("solid x\nendsolid x\n")
+    b.write_text("solid x\nendsolid x\n")
+    assert input_digest(a) == input_digest(b)  # same bytes, different names
+    b.write_text("solid y\nendsolid y\n")
+    assert input_digest(a) != input_digest(b)
+    p = stages.DesignParams()
+    assert input_digest(p) == input_digest(stages.DesignParams())
+    assert input_digest(p) != input_digest(stages.DesignParams(seed=1))
+    assert input_digest(np.zeros(3)) != input_digest(np.zeros(3, dtype=np.float32))
+    with pytest.raises(TypeError, match="Expected inputs"):
+        input_digest(object())
+
+
+def test_runner_and_run_root_errors(prefect_api: dict[str, str], tmp_path: Path):
+    from flows.runners import task_runner
+
+    with pytest.raises(ValueError, match="Expected a runner in threads, processes, dask, got"):
+        task_runner("gpu")
+    with pytest.raises(ValueError, match="needs --runner dask"):
+        task_runner("threads", address="tcp://127.0.0.1:8786")
+    assert store.resolve_root((tmp_path / "r").as_uri()) == tmp_path / "r"
+    with pytest.raises(store.StoreError, match=r"s3:// file system is not supported"):
+        store.resolve_root("s3://bucket/runs")
+    bad = CliRunner().invoke(app, ["run", "--runs-root", "s3://bucket/runs"])
+    assert bad.exit_code == 2 and "s3://" in bad.output and "Traceback" not in bad.output
+
+
+def test_plan_task_is_the_stage(pipeline_run: PipelineRun):
+    from tasks.evaluate import plan_grasp
+    from tipforge.catalog import load_catalog
+
+    obj = load_catalog(pipeline_run.benchmark).objects[1]
+    params = stages.evaluate_params(iterations=5, robustness_samples=2)
+    tips = pipeline_run.run_dir / "fingertips.parquet"
+    via_task = plan_grasp.fn(tips, obj, ("I", "II"), params, run_id="x")
+    direct = stages.plan_tables(tips, obj, ("I", "II"), params, run_id="x")
+    for name in stages.PLAN_TABLES:
+        timing = ["seconds"] if name == "plans" else []  # wall time differs between calls
+        assert via_task[name].drop_columns(timing).equals(direct[name].drop_columns(timing))
