@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -12,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+from uuid import UUID
 
 import numpy as np
 import pyarrow as pa
@@ -125,13 +127,22 @@ def test_failed_object_fails_its_own_plans_and_the_flow_says_so(pipeline_run: Pi
 
 def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: PipelineRun):
     from prefect.client.orchestration import get_client
-    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
+    from prefect.client.schemas.filters import (
+        ArtifactFilter,
+        ArtifactFilterFlowRunId,
+        ArtifactFilterKey,
+    )
 
-    with get_client(sync_client=True) as client:
-        table = client.read_artifacts(artifact_filter=ArtifactFilter(
-            key=ArtifactFilterKey(any_=["residual-summary"])), limit=1)
-        link = client.read_artifacts(artifact_filter=ArtifactFilter(
-            key=ArtifactFilterKey(any_=["report"])), limit=1)
+    def artifacts(key: str, flow: str) -> list[Any]:
+        (flow_run,) = flow_runs(flow, pipeline_run.run_dir)[:1]
+        with get_client(sync_client=True) as client:
+            return client.read_artifacts(artifact_filter=ArtifactFilter(
+                key=ArtifactFilterKey(any_=[key]),
+                flow_run_id=ArtifactFilterFlowRunId(any_=[flow_run.id])))
+
+    table = artifacts("residual-summary", "evaluate")
+    link = artifacts("report", "pipeline")
+    assert len(table) == 1 and len(link) == 1
     rows = json.loads(table[0].data) if isinstance(table[0].data, str) else table[0].data
     assert {r["pair"] for r in rows} >= {"I-I", "flat-flat"}
     assert all(r["plans"] == 3 and r["failed"] == 1 for r in rows)
@@ -232,7 +243,6 @@ def test_evaluate_on_a_dask_cluster(pipeline_run: PipelineRun, dask_cluster: Any
 def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, str],
                                                       tmp_path: Path):
     from prefect.client.orchestration import get_client
-    from prefect.client.schemas.filters import DeploymentFilter, DeploymentFilterId
 
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
@@ -250,20 +260,24 @@ def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, st
                 try:
                     deployment = client.read_deployment_by_name("pipeline/tipforge")
                     client.read_deployment_by_name("evaluate/tipforge")
-                    break
                 except Exception:
-                    assert time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
-                    time.sleep(0.5)
+                    deployment = None
+                # the deployment may exist from an earlier session: wait for this one's
+                if deployment is not None and deployment.parameters.get("runs_root") == str(runs):
+                    break
+                assert time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
+                time.sleep(0.5)
             assert [s.schedule.cron for s in deployment.schedules] == ["0 3 * * *"]
             started = subprocess.run(
                 [str(Path(sys.executable).parent / "prefect"), "deployment", "run",
                  "pipeline/tipforge", "--params", json.dumps({"pairs": ["I-II"]})],
                 env=prefect_api, capture_output=True, text=True, timeout=120)
             assert started.returncode == 0, started.stdout + started.stderr
+            (flow_run_id,) = set(re.findall(r"UUID: ([0-9a-f-]{36})", started.stdout))
             deadline = time.monotonic() + 600
             while True:
-                (flow_run,) = client.read_flow_runs(deployment_filter=DeploymentFilter(
-                    id=DeploymentFilterId(any_=[deployment.id])), limit=1)
+                flow_run = client.read_flow_run(UUID(flow_run_id))
+                assert flow_run.deployment_id == deployment.id
                 if flow_run.state is not None and flow_run.state.is_final():
                     break
                 assert time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
@@ -277,7 +291,9 @@ def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, st
         except subprocess.TimeoutExpired:
             os.killpg(served.pid, signal.SIGKILL)
         log.close()
-    (run,) = list(runs.glob("run-*"))
+    found = list(runs.glob("run-*"))
+    assert len(found) == 1, (flow_run.parameters, (tmp_path / "serve.log").read_text())
+    run = found[0]
     plans = check_plan_tables(run, 2 * 2)
     assert (plans.status == "ok").all()
     assert (run / "report.html").is_file()

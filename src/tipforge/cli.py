@@ -102,7 +102,7 @@ def _run_flow(call: Callable[[], Any]) -> Any:
 
 
 def _print_run(run_dir: Path, design: bool = True) -> None:
-    from tipforge import stages, store
+    from tipforge import stages
 
     if design:
         _print_design(run_dir)
