@@ -11,7 +11,7 @@ export DO_NOT_TRACK := 1
 # A fresh ephemeral server needs 24-33 s to create its database here; the default is 20 s.
 export PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS ?= 120
 
-.PHONY: run test lint typecheck bench clean
+.PHONY: run test lint typecheck bench server clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,11 @@ test: $(VENV)/.installed-test
 	$(BIN)/mypy
 	$(BIN)/pytest
 
+# A Prefect server for scheduled runs (`tipforge serve`), bound to this machine only; its UI is
+# at http://127.0.0.1:4200. In another shell: export PREFECT_API_URL=http://127.0.0.1:4200/api
+server: $(VENV)/.installed-run
+	$(BIN)/prefect server start --host 127.0.0.1 --port 4200
+
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 
@@ -46,4 +51,4 @@ bench: $(VENV)/.installed-test
 	for b in bench/*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) .prefect runs .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .prefect .prefect-test .prefect-test-ephemeral runs .pytest_cache .mypy_cache .ruff_cache

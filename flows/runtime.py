@@ -10,8 +10,13 @@ the flow run as final, so the recorder has nothing left to flush when the server
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from uuid import UUID
+
+from tipforge.errors import TipforgeError
 
 #: Longest wait for the server to record the last task runs; past it the command exits anyway
 #: (the run's own results are already stored).
@@ -66,3 +71,30 @@ def settle(flow_run_id: UUID | None) -> bool:
             time.sleep(SETTLE_POLL_S)
     return False
 
+
+
+@contextmanager
+def api_for_workers(runner: str, dask_address: str | None) -> Iterator[None]:
+    """With ``--runner dask`` and no Prefect server, start the ephemeral API here and hand its
+    URL to the cluster's workers (they inherit the environment). Without it every worker
+    process would start an ephemeral API server of its own: measured here, three API servers
+    on two cores took most of the CPU and a second worker gained 7 %."""
+    if runner != "dask" or os.environ.get("PREFECT_API_URL"):
+        yield
+        return
+    if dask_address:
+        raise TipforgeError("--dask-address needs a Prefect server the cluster's workers can "
+                            "reach: start one (`make server`) and export PREFECT_API_URL on "
+                            "this machine and on the workers")
+    from prefect.server.api.server import SubprocessASGIServer
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    server = SubprocessASGIServer()
+    server.start()
+    os.environ["PREFECT_API_URL"] = server.api_url
+    try:
+        with temporary_settings({PREFECT_API_URL: server.api_url}):
+            yield
+    finally:
+        del os.environ["PREFECT_API_URL"]
+        server.stop()

@@ -459,7 +459,9 @@ def _headline(run: Path) -> dict[str, Any] | None:
         manifest = store.read_manifest(run)
     except TipforgeError:
         return None
-    row: dict[str, Any] = {"run": run.name, "created": manifest.get("created", "")}
+    # runs from before statuses were recorded finished; a killed run stays "running"
+    row: dict[str, Any] = {"run": run.name, "created": manifest.get("created", ""),
+                           "status": manifest.get("status", "completed")}
     elbow = _table_or_none(run, "elbow")
     if elbow is not None:
         row["K"] = int(elbow[elbow.chosen].k.iloc[0])

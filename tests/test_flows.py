@@ -360,3 +360,26 @@ def test_plan_task_is_the_stage(pipeline_run: PipelineRun):
     for name in stages.PLAN_TABLES:
         timing = ["seconds"] if name == "plans" else []  # wall time differs between calls
         assert via_task[name].drop_columns(timing).equals(direct[name].drop_columns(timing))
+
+
+# --- the default: Prefect's ephemeral API, as `make run` uses it -----------------------------
+
+def test_ephemeral_api_run_is_clean_and_offline(pipeline_run: PipelineRun,
+                                                prefect_api: dict[str, str], tmp_path: Path):
+    """No server: the command starts Prefect's ephemeral API itself, in its own home (migrated
+    once, then reused), and a successful run prints progress and the result only: no ERROR
+    line, no traceback, not even from the server stopping at exit."""
+    env = {k: v for k, v in prefect_api.items() if k != "PREFECT_API_URL"}
+    env["PREFECT_HOME"] = str(ROOT / ".prefect-test-ephemeral")
+    bench = tmp_path / "good.yaml"
+    bench.write_text(GOOD_BENCHMARK)
+    result = subprocess.run([TIPFORGE, "run", "--runs-root", str(tmp_path / "runs"),
+                             "--benchmark", str(bench), "--pair", "I-II", "--seed", "5"],
+                            env=env, capture_output=True, text=True, cwd=ROOT, timeout=900)
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert "ERROR" not in output and "Traceback" not in output and "Error" not in output
+    assert output.strip().splitlines()[-1].startswith("report: ")
+    (run,) = list((tmp_path / "runs").glob("run-*"))
+    check_plan_tables(run, 2 * 2)
+    assert store.read_manifest(run)["status"] == "completed"

@@ -171,6 +171,7 @@ def run(
     """
     _prefect_environment(verbose)
     from flows.pipeline import pipeline
+    from flows.runtime import api_for_workers
 
     from tipforge import stages
 
@@ -179,7 +180,7 @@ def run(
                                  str(benchmark) if benchmark else None, runs_root, None, {})
         run_dir = setup["run_dir"]
         typer.echo(f"tipforge run → {run_dir}")
-        with _progress_bars():
+        with api_for_workers(runner, dask_address), _progress_bars():
             state = _run_flow(lambda: pipeline(
                 training=setup["training"], benchmark=setup["benchmark"], run_dir=str(run_dir),
                 seed=seed, density=density, k=k, iterations=iterations,
@@ -214,6 +215,7 @@ def design(
     _prefect_environment(verbose)
     from flows.design import design as design_flow
     from flows.runners import task_runner
+    from flows.runtime import api_for_workers
 
     from tipforge import stages
 
@@ -223,7 +225,7 @@ def design(
         run_dir = setup["run_dir"]
         typer.echo(f"tipforge design → {run_dir}")
         flow = design_flow.with_options(task_runner=task_runner(runner, workers, dask_address))
-        with _progress_bars():
+        with api_for_workers(runner, dask_address), _progress_bars():
             state = _run_flow(lambda: flow(setup["training"], str(run_dir), seed=seed,
                                            density=density, k=k, return_state=True))
         _finish(state, "design")
@@ -254,6 +256,7 @@ def evaluate(
     _prefect_environment(verbose)
     from flows.evaluate import evaluate as evaluate_flow
     from flows.runners import task_runner
+    from flows.runtime import api_for_workers
 
     from tipforge import stages, store
 
@@ -264,7 +267,7 @@ def evaluate(
         bench = str(benchmark or shipped_catalog("benchmark"))
         flow = evaluate_flow.with_options(task_runner=task_runner(runner, workers, dask_address))
         typer.echo(f"tipforge evaluate → {run_dir}")
-        with _progress_bars():
+        with api_for_workers(runner, dask_address), _progress_bars():
             state = _run_flow(lambda: flow(str(run_dir), bench, seed=seed, iterations=iterations,
                                            robustness_samples=robustness_samples, pairs=pair,
                                            return_state=True))
