@@ -73,19 +73,25 @@ def settle(flow_run_id: UUID | None) -> bool:
 
 
 
+def check_api_for_workers(runner: str, dask_address: str | None) -> None:
+    """An existing Dask cluster's workers cannot reach this command's ephemeral API: they need
+    a Prefect server."""
+    if runner == "dask" and dask_address and not os.environ.get("PREFECT_API_URL"):
+        raise TipforgeError("--dask-address needs a Prefect server the cluster's workers can "
+                            "reach: start one (`make server`) and export PREFECT_API_URL on "
+                            "this machine and on the workers")
+
+
 @contextmanager
 def api_for_workers(runner: str, dask_address: str | None) -> Iterator[None]:
     """With ``--runner dask`` and no Prefect server, start the ephemeral API here and hand its
     URL to the cluster's workers (they inherit the environment). Without it every worker
     process would start an ephemeral API server of its own: measured here, three API servers
     on two cores took most of the CPU and a second worker gained 7 %."""
+    check_api_for_workers(runner, dask_address)
     if runner != "dask" or os.environ.get("PREFECT_API_URL"):
         yield
         return
-    if dask_address:
-        raise TipforgeError("--dask-address needs a Prefect server the cluster's workers can "
-                            "reach: start one (`make server`) and export PREFECT_API_URL on "
-                            "this machine and on the workers")
     from prefect.server.api.server import SubprocessASGIServer
     from prefect.settings import PREFECT_API_URL, temporary_settings
 

@@ -346,6 +346,18 @@ def test_runner_and_run_root_errors(prefect_api: dict[str, str], tmp_path: Path)
         store.resolve_root("s3://bucket/runs")
     bad = CliRunner().invoke(app, ["run", "--runs-root", "s3://bucket/runs"])
     assert bad.exit_code == 2 and "s3://" in bad.output and "Traceback" not in bad.output
+    bad = CliRunner().invoke(app, ["run", "--runs-root", str(tmp_path), "--runner", "gpu"])
+    assert bad.exit_code == 2 and "got 'gpu'" in bad.output and not list(tmp_path.iterdir())
+    # an existing cluster's workers cannot reach this command's ephemeral API
+    env = {k: v for k, v in prefect_api.items() if k != "PREFECT_API_URL"}
+    bad_dask = subprocess.run([TIPFORGE, "design", "--runs-root", str(tmp_path), "--runner",
+                               "dask", "--dask-address", "tcp://127.0.0.1:9"], env=env,
+                              capture_output=True, text=True, timeout=120)
+    assert bad_dask.returncode == 2 and not list(tmp_path.iterdir())
+    assert bad_dask.stderr.strip() == ("tipforge: error: --dask-address needs a Prefect server "
+                                       "the cluster's workers can reach: start one (`make "
+                                       "server`) and export PREFECT_API_URL on this machine "
+                                       "and on the workers")
 
 
 def test_plan_task_is_the_stage(pipeline_run: PipelineRun):

@@ -215,16 +215,17 @@ def design(
     _prefect_environment(verbose)
     from flows.design import design as design_flow
     from flows.runners import task_runner
-    from flows.runtime import api_for_workers
+    from flows.runtime import api_for_workers, check_api_for_workers
 
     from tipforge import stages
 
     try:
+        flow = design_flow.with_options(task_runner=task_runner(runner, workers, dask_address))
+        check_api_for_workers(runner, dask_address)
         setup = stages.start_run(str(training) if training else None, None, runs_root, None,
                                  {"design": {"seed": seed, "density": density, "k": k}})
         run_dir = setup["run_dir"]
         typer.echo(f"tipforge design → {run_dir}")
-        flow = design_flow.with_options(task_runner=task_runner(runner, workers, dask_address))
         with api_for_workers(runner, dask_address), _progress_bars():
             state = _run_flow(lambda: flow(setup["training"], str(run_dir), seed=seed,
                                            density=density, k=k, return_state=True))
@@ -256,7 +257,7 @@ def evaluate(
     _prefect_environment(verbose)
     from flows.evaluate import evaluate as evaluate_flow
     from flows.runners import task_runner
-    from flows.runtime import api_for_workers
+    from flows.runtime import api_for_workers, check_api_for_workers
 
     from tipforge import stages, store
 
@@ -266,6 +267,7 @@ def evaluate(
                                 f"run `tipforge design` first")
         bench = str(benchmark or shipped_catalog("benchmark"))
         flow = evaluate_flow.with_options(task_runner=task_runner(runner, workers, dask_address))
+        check_api_for_workers(runner, dask_address)
         typer.echo(f"tipforge evaluate → {run_dir}")
         with api_for_workers(runner, dask_address), _progress_bars():
             state = _run_flow(lambda: flow(str(run_dir), bench, seed=seed, iterations=iterations,

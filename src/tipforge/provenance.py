@@ -30,11 +30,18 @@ def file_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
+#: Modules that present results but compute none: editing them keeps every cached result.
+PRESENTATION_MODULES = frozenset({"cli.py"})
+
+
 @lru_cache(maxsize=1)
 def code_digest() -> str:
-    """sha256 over the source of every module of the ``tipforge`` package (path and bytes)."""
+    """sha256 over the source of every computing module of the ``tipforge`` package (path and
+    bytes): all but :data:`PRESENTATION_MODULES`."""
     h = hashlib.sha256()
     for path in sorted(_PACKAGE.rglob("*.py")):
+        if str(path.relative_to(_PACKAGE)) in PRESENTATION_MODULES:
+            continue
         h.update(str(path.relative_to(_PACKAGE)).encode())
         h.update(path.read_bytes())
     return h.hexdigest()
