@@ -51,6 +51,11 @@ def evaluate(run_dir: str, benchmark: str | None = None, seed: int = DEFAULT_SEE
     publish_table.submit("residual-summary", summary["pairs"],
                          f"Planner residuals of {run.name} per fingertip pair (RMS height error "
                          f"per finger, mm) and break force (min over ±X, ±Z, N)").result()
+    wins = stages.stability_wins(run)
+    if wins:
+        publish_table.submit("stability-summary", wins,
+                             f"Designed pairs against the flat pair in {run.name}: objects on "
+                             f"which each beats it in break force and in robustness").result()
     result = {"plans": plans_path, **summary}
     if summary["failed"]:
         return Failed(message=summary["failure"], data=result)

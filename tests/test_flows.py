@@ -142,7 +142,13 @@ def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: P
 
     table = artifacts("residual-summary", "evaluate")
     link = artifacts("report", "pipeline")
-    assert len(table) == 1 and len(link) == 1
+    wins = artifacts("stability-summary", "evaluate")
+    assert len(table) == 1 and len(link) == 1 and len(wins) == 1
+    win_rows = json.loads(wins[0].data) if isinstance(wins[0].data, str) else wins[0].data
+    assert win_rows == stages.stability_wins(pipeline_run.run_dir)
+    assert {r["pair"] for r in win_rows} == {"I-I", "I-II", "I-III", "II-II", "II-III",
+                                             "III-III"}
+    assert all(r["objects"] == 2 and 0 <= r["break_force_wins"] <= 2 for r in win_rows)
     rows = json.loads(table[0].data) if isinstance(table[0].data, str) else table[0].data
     assert {r["pair"] for r in rows} >= {"I-I", "flat-flat"}
     assert all(r["plans"] == 3 and r["failed"] == 1 for r in rows)

@@ -420,32 +420,41 @@ def paper_break_force(stab: Any) -> Any:
     return paper.groupby(["object", "pair"]).break_force.min().unstack()
 
 
-def stability_summary(run_dir: Path) -> list[str]:
-    """The paper's comparison in words: on how many objects each designed pair beats the flat
-    pair in break force (min over the paper's four directions) and in robustness."""
+def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
+    """The paper's comparison per designed pair: on how many objects it beats the flat pair in
+    break force (min over the paper's four directions) and in robustness (the higher success
+    probability; on a tie, e.g. both always hold, the higher 5th-percentile break force under
+    the same perturbations). Only objects where both pairs have a grasp count."""
     stab = store.read_table(run_dir, "stability").to_pandas()
     rob = store.read_table(run_dir, "robustness").to_pandas()
     if stab.empty:
-        return ["stability: no feasible grasp to test"]
+        return []
     force = paper_break_force(stab)
+    if "flat-flat" not in force.columns:
+        return []
     success = rob.set_index(["object", "pair"]).success.unstack()
-    lines = []
+    p5 = rob.set_index(["object", "pair"]).p5_force.unstack()
+    rows = []
     for pair in [p for p in force.columns if p != "flat-flat"]:
-        if "flat-flat" not in force.columns:
-            break
         both = force[[pair, "flat-flat"]].dropna()
-        wins = int((both[pair] > both["flat-flat"]).sum())
-        # robustness: the higher success probability; on a tie (both always hold) the higher
-        # 5th-percentile break force under the same perturbations
-        p5 = rob.set_index(["object", "pair"]).p5_force.unstack()
         rb = success[[pair, "flat-flat"]].dropna()
         better = (rb[pair] > rb["flat-flat"]) | ((rb[pair] == rb["flat-flat"]) & (
             p5.loc[rb.index, pair] > p5.loc[rb.index, "flat-flat"]))
-        rwins = int(better.sum())
-        lines.append(f"{pair} beats flat-flat: break force on {wins}/{len(both)} objects, "
-                     f"robustness on {rwins}/{len(rb)}")
-    return lines or ["stability: no designed pair to compare with the flat pair"]
+        rows.append({"pair": pair, "objects": len(both),
+                     "break_force_wins": int((both[pair] > both["flat-flat"]).sum()),
+                     "robustness_objects": len(rb), "robustness_wins": int(better.sum())})
+    return rows
 
+
+def stability_summary(run_dir: Path) -> list[str]:
+    """:func:`stability_wins` in words."""
+    stab = store.read_table(run_dir, "stability")
+    if stab.num_rows == 0:
+        return ["stability: no feasible grasp to test"]
+    lines = [f"{r['pair']} beats flat-flat: break force on {r['break_force_wins']}/"
+             f"{r['objects']} objects, robustness on {r['robustness_wins']}/"
+             f"{r['robustness_objects']}" for r in stability_wins(run_dir)]
+    return lines or ["stability: no designed pair to compare with the flat pair"]
 
 # --- wiring helpers used by the flows ---------------------------------------------------------
 
