@@ -171,11 +171,14 @@ def run(
     """
     _prefect_environment(verbose)
     from flows.pipeline import pipeline
-    from flows.runtime import api_for_workers
+    from flows.runners import task_runner
+    from flows.runtime import api_for_workers, check_api_for_workers
 
     from tipforge import stages
 
     try:
+        task_runner(runner, workers, dask_address)  # bad options fail before any run starts
+        check_api_for_workers(runner, dask_address)
         setup = stages.start_run(str(training) if training else None,
                                  str(benchmark) if benchmark else None, runs_root, None, {})
         run_dir = setup["run_dir"]
