@@ -241,6 +241,18 @@ def difference_matrix(areas: Sequence[ContactArea | ArrayLike]) -> FloatArray:
     return out
 
 
+#: Below this many query points a KD-tree query runs on one thread: measured in the robustness
+#: loop (a few hundred points per query, 400 queries), starting scipy's worker threads cost
+#: more than the query (0.7 of 0.9 s); above it the threads pay off (planner levels query
+#: tens of thousands of points at once).
+PARALLEL_QUERY_POINTS = 20_000
+
+
+def query_workers(points: int) -> int:
+    """``workers`` for ``cKDTree.query`` of ``points`` points (see PARALLEL_QUERY_POINTS)."""
+    return -1 if points >= PARALLEL_QUERY_POINTS else 1
+
+
 class DifferenceTarget:
     """A fixed point set to compare many contact areas with, e.g. a fingertip's discretised
     surface: its KD-tree is built once.
@@ -269,7 +281,7 @@ class DifferenceTarget:
         small = np.flatnonzero(sizes < len(self.points))
         if len(small):
             stacked = np.concatenate([areas[int(i)] for i in small])
-            _, nn = self.tree.query(stacked, workers=-1)
+            _, nn = self.tree.query(stacked, workers=query_workers(len(stacked)))
             sq = (stacked[:, 2] - self.points[nn, 2]) ** 2
             bounds = np.concatenate([[0], np.cumsum(sizes[small])])
             # np.mean per area, as difference() does (same summation, same rounding)
@@ -291,7 +303,7 @@ class DifferenceTarget:
         subsets = [a[offset::stride] for a in areas]
         sizes = np.array([len(a) for a in subsets], dtype=np.int64)
         stacked = np.concatenate(subsets)
-        _, nn = self.tree.query(stacked, workers=-1)
+        _, nn = self.tree.query(stacked, workers=query_workers(len(stacked)))
         sq = (stacked[:, 2] - self.points[nn, 2]) ** 2
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         return np.asarray(np.add.reduceat(sq, starts))

@@ -42,6 +42,7 @@ pushes into (the "geometric interlock" the paper credits for its results).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -185,6 +186,28 @@ def _penetration(gap: FloatArray, advance: float | FloatArray) -> FloatArray:
     return np.where(np.isfinite(d), np.maximum(d, 0.0), 0.0)
 
 
+@lru_cache(maxsize=16)
+def _pad_surface(control: bytes, shape: tuple[int, ...], width: float, length: float,
+                 n: int) -> tuple[FloatArray, FloatArray]:
+    """The pad's n × n element centres and unit normals from its Bézier surface: a function of
+    the design only, so the robustness loop computes it once per fingertip, not per sample."""
+    c = np.frombuffer(control, dtype=np.float64).reshape(shape)
+    u = (np.arange(n) + 0.5) / n
+    grid_u, grid_v = np.meshgrid(u, u, indexing="ij")
+    uu, vv = grid_u.reshape(-1), grid_v.reshape(-1)
+    xyz = bezier.evaluate(c, uu, vv)
+    bu, dbu, _ = bezier.bernstein_derivatives(c.shape[0] - 1, uu)
+    bv, dbv, _ = bezier.bernstein_derivatives(c.shape[1] - 1, vv)
+    z = c[:, :, 2]
+    zu = np.einsum("pi,pj,ij->p", dbu, bv, z) / length  # dz/dy
+    zv = np.einsum("pi,pj,ij->p", bu, dbv, z) / width   # dz/dx
+    normal = np.column_stack([-zv, -zu, np.ones_like(zv)])  # into the object (+z)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    xyz.setflags(write=False)
+    normal.setflags(write=False)
+    return xyz, normal
+
+
 class _Pad:
     """One fingertip in its contact frame: element positions, normals, the object's raster."""
 
@@ -192,18 +215,8 @@ class _Pad:
                  cloud: PointCloud, params: StabilityParams,
                  directions: FloatArray | None = None) -> None:
         n = int(params.elements)
-        u = (np.arange(n) + 0.5) / n
-        grid_u, grid_v = np.meshgrid(u, u, indexing="ij")
-        uu, vv = grid_u.reshape(-1), grid_v.reshape(-1)
-        c = design.control
-        self.xyz = bezier.evaluate(c, uu, vv)
-        bu, dbu, _ = bezier.bernstein_derivatives(c.shape[0] - 1, uu)
-        bv, dbv, _ = bezier.bernstein_derivatives(c.shape[1] - 1, vv)
-        z = c[:, :, 2]
-        zu = np.einsum("pi,pj,ij->p", dbu, bv, z) / design.tip.length  # dz/dy
-        zv = np.einsum("pi,pj,ij->p", bu, dbv, z) / design.tip.width   # dz/dx
-        normal = np.column_stack([-zv, -zu, np.ones_like(zv)])          # into the object (+z)
-        self.normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+        self.xyz, self.normal = _pad_surface(design.control.tobytes(), design.control.shape,
+                                             design.tip.width, design.tip.length, n)
         self.area = design.tip.width * design.tip.length / n**2
         self.frame, self.centre = frame, centre
         self.k = params.young / params.pad_thickness
