@@ -43,6 +43,18 @@ PREFECT_DEFAULTS = {
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "0.5",
 }
 
+# Options shared by several commands, declared once.
+Training = Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
+Benchmark = Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
+RunsRoot = Annotated[str, typer.Option(
+    help="Where run directories are created: a path or a file:// URL")]
+Seed = Annotated[int, typer.Option(help="Seed of all sampling")]
+Density = Annotated[float, typer.Option(help="Surface samples per m²")]
+FixedK = Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
+Iterations = Annotated[int, typer.Option(help="Planner samples per range (Algorithm 2)")]
+RobustnessSamples = Annotated[int, typer.Option(help="Perturbed grasps per plan")]
+Pairs = Annotated[list[str] | None, typer.Option(
+    help="A fingertip pair to evaluate, e.g. I-II (repeatable; default: every pair)")]
 Runner = Annotated[str, typer.Option(help="Where tasks run: threads, processes or dask")]
 Workers = Annotated[int | None, typer.Option(help="Parallel workers (default: one per core)")]
 DaskAddress = Annotated[str | None, typer.Option(
@@ -145,22 +157,15 @@ def _finish(state: Any, what: str) -> Any:
 
 @app.command()
 def run(
-    training: Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
-    = None,
-    benchmark: Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
-    = None,
-    runs_root: Annotated[str, typer.Option(
-        help="Where run directories are created: a path or a file:// URL")] = "runs",
-    seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
-    density: Annotated[float, typer.Option(help="Surface samples per m²")] = SAMPLING_DENSITY,
-    k: Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
-    = None,
-    iterations: Annotated[int, typer.Option(help="Planner samples per range (Algorithm 2)")]
-    = 9,
-    robustness_samples: Annotated[int, typer.Option(help="Perturbed grasps per plan")] = 24,
-    pair: Annotated[list[str] | None, typer.Option(
-        help="A fingertip pair to evaluate, e.g. I-II (repeatable; default: every pair)")]
-    = None,
+    training: Training = None,
+    benchmark: Benchmark = None,
+    runs_root: RunsRoot = "runs",
+    seed: Seed = DEFAULT_SEED,
+    density: Density = SAMPLING_DENSITY,
+    k: FixedK = None,
+    iterations: Iterations = 9,
+    robustness_samples: RobustnessSamples = 24,
+    pair: Pairs = None,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,
 ) -> None:
@@ -203,14 +208,11 @@ def run(
 
 @app.command()
 def design(
-    training: Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
-    = None,
-    runs_root: Annotated[str, typer.Option(
-        help="Where run directories are created: a path or a file:// URL")] = "runs",
-    seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
-    density: Annotated[float, typer.Option(help="Surface samples per m²")] = SAMPLING_DENSITY,
-    k: Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
-    = None,
+    training: Training = None,
+    runs_root: RunsRoot = "runs",
+    seed: Seed = DEFAULT_SEED,
+    density: Density = SAMPLING_DENSITY,
+    k: FixedK = None,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,
 ) -> None:
@@ -243,15 +245,11 @@ def design(
 @app.command()
 def evaluate(
     run_dir: Annotated[Path, typer.Argument(help="A run directory with fingertip designs")],
-    benchmark: Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
-    = None,
-    seed: Annotated[int, typer.Option(help="Seed of all sampling")] = DEFAULT_SEED,
-    iterations: Annotated[int, typer.Option(help="Planner samples per range (Algorithm 2)")]
-    = 9,
-    robustness_samples: Annotated[int, typer.Option(help="Perturbed grasps per plan")] = 24,
-    pair: Annotated[list[str] | None, typer.Option(
-        help="A fingertip pair to evaluate, e.g. I-II (repeatable; default: every pair)")]
-    = None,
+    benchmark: Benchmark = None,
+    seed: Seed = DEFAULT_SEED,
+    iterations: Iterations = 9,
+    robustness_samples: RobustnessSamples = 24,
+    pair: Pairs = None,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,
 ) -> None:
@@ -262,7 +260,7 @@ def evaluate(
     from flows.runners import task_runner
     from flows.runtime import api_for_workers, check_api_for_workers
 
-    from tipforge import stages, store
+    from tipforge import stages
 
     try:
         if not (run_dir / "fingertips.parquet").is_file():
@@ -279,13 +277,8 @@ def evaluate(
         result = state.result(raise_on_failure=False)
         if isinstance(result, BaseException):
             _fail(f"evaluate failed: {result}", code=1)
-        manifest = store.read_manifest(run_dir)
-        params = manifest.get("parameters", {})
-        params["evaluate"] = stages.evaluate_params(seed, iterations, robustness_samples,
-                                                    pair).as_dict()
-        store.write_manifest(run_dir, {**manifest, "parameters": params})
-        stages.finish_run(run_dir, "failed" if state.is_failed() else "completed",
-                          state.message or "", manifest.get("timings_s", {}))
+        stages.record_evaluation(run_dir, stages.evaluate_params(
+            seed, iterations, robustness_samples, pair), state.is_failed(), state.message or "")
         _print_run(run_dir, design=False)
         typer.echo(f"report: {_build_report(run_dir)}")
         if state.is_failed():
@@ -346,10 +339,8 @@ def serve(
         help="Schedule of the evaluate deployment (default: none, run on demand)")] = None,
     evaluate_run_dir: Annotated[Path | None, typer.Option(
         help="Run whose designs the scheduled evaluate deployment re-plans")] = None,
-    training: Annotated[Path | None, typer.Option(help="Training catalog (default: shipped)")]
-    = None,
-    benchmark: Annotated[Path | None, typer.Option(help="Benchmark catalog (default: shipped)")]
-    = None,
+    training: Training = None,
+    benchmark: Benchmark = None,
     runs_root: Annotated[str, typer.Option(
         help="Where scheduled runs write: a path or a file:// URL")] = "runs",
     verbose: Verbose = False,

@@ -593,3 +593,13 @@ def finish_run(run_dir: Path, status: str, message: str, timings: dict[str, floa
                                           "timings_s": timings,
                                           "finished": datetime.now(UTC).isoformat(
                                               timespec="seconds")})
+
+
+def record_evaluation(run_dir: Path, params: EvaluateParams, failed: bool, message: str) -> Path:
+    """Record an evaluation of an existing run in its manifest: the evaluate parameters and the
+    outcome (the design's timings stay)."""
+    current = store.read_manifest(run_dir)
+    parameters = {**current.get("parameters", {}), "evaluate": params.as_dict()}
+    store.write_manifest(run_dir, {**current, "parameters": parameters})
+    return finish_run(run_dir, "failed" if failed else "completed", message,
+                      current.get("timings_s", {}))
