@@ -47,6 +47,8 @@ def pipeline(training: str | None = None, benchmark: str | None = None,
     if isinstance(summary, BaseException):  # the flow itself failed, not one plan
         raise summary
     status = "failed" if evaluated.is_failed() else "completed"
+    # the report shows the manifest's outcome, so it is recorded before the report is built,
+    # and again with the report's own time after
     persist.finish_run.submit(run, status, evaluated.message or "", timings).result()
     t0 = time.perf_counter()
     report = build_report.submit(run).result()
