@@ -300,19 +300,23 @@ class _Pad:
 
 def _resistance(pad: _Pad, delta: FloatArray, shifts: FloatArray, mu: float) -> FloatArray:
     """Force on the object (world, N) from one pad: element penetrations ``delta`` (..., E)
-    for object shifts (..., 3) in world."""
+    for object shifts (..., 3) in world.
+
+    Per element: the normal force ``p n`` and the elastic stick ``-kt A (l - (l·n) n)`` on the
+    tangential part of the shift ``l``, capped at Coulomb's ``μ p`` (slip). Summed over the
+    elements as weights times the (E, 3) normals, so no (..., E, 3) array is formed:
+    ``Σ p n - kt A (l Σ c - Σ c (l·n) n)`` with ``c`` the stick's scale where in contact, and
+    ``|l - (l·n) n|² = |l|² - (l·n)²`` for unit normals."""
     local = shifts @ pad.frame                                 # (..., 3) in the pad frame
     p = pad.pressure(delta) * pad.area                         # normal force per element
-    normal = p[..., None] * pad.normal                         # (..., E, 3) on the object
-    # elastic stick on the tangential displacement, capped by Coulomb (slip)
-    dn = np.einsum("...k,ek->...e", local, pad.normal)
-    tangential = local[..., None, :] - dn[..., None] * pad.normal
-    stick = -pad.kt * pad.area * tangential
-    mag = np.linalg.norm(stick, axis=-1)
+    dn = local @ pad.normal.T                                  # (..., E)
+    tangential = np.sqrt(np.maximum(np.sum(local**2, axis=-1)[..., None] - dn**2, 0.0))
+    mag = pad.kt * pad.area * tangential                       # |stick| per element
     limit = mu * p
-    scale = np.where(mag > limit, limit / np.maximum(mag, 1e-300), 1.0)
-    friction = stick * scale[..., None] * (delta > 0)[..., None]
-    total_local = (normal + friction).sum(axis=-2)
+    scale = np.where(mag > limit, limit / np.maximum(mag, 1e-300), 1.0) * (delta > 0)
+    friction = -pad.kt * pad.area * (local * scale.sum(axis=-1)[..., None]
+                                     - (scale * dn) @ pad.normal)
+    total_local = p @ pad.normal + friction
     return total_local @ pad.frame.T
 
 
