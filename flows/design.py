@@ -13,7 +13,7 @@ from flows import progress
 from tasks import design as t
 from tasks import persist
 from tasks.report import publish_table
-from tipforge import stages
+from tipforge import stages, store
 from tipforge.catalog import load_catalog
 from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
 
@@ -31,7 +31,7 @@ def design(training: str, run_dir: str, seed: int = DEFAULT_SEED,
     for done, fut in enumerate(as_completed(list(areas)), start=1):
         progress.step("contact areas", done, len(areas), areas[fut])
     areas_path = persist.merge_areas.submit(run, [f.result() for f in areas]).result()
-    n = stages.row_count(areas_path)
+    n = store.row_count(areas_path)
 
     blocks = [t.difference_block.submit(areas_path, a, b)
               for a, b in stages.difference_blocks(n)]

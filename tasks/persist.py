@@ -17,12 +17,6 @@ from tipforge import stages, store
 IO: dict[str, Any] = {"retries": 2, "retry_delay_seconds": 1, "cache_policy": NO_CACHE}
 
 
-@task(name="write-table", task_run_name="write-{name}", **IO)
-def write_table(run_dir: Path, name: str, table: pa.Table) -> Path:
-    """One table of the run."""
-    return store.write_table(run_dir, name, table)
-
-
 @task(name="write-tables", **IO)
 def write_tables(run_dir: Path, tables: dict[str, pa.Table]) -> dict[str, Path]:
     """Several tables of the run, by name."""

@@ -101,9 +101,7 @@ def difference_blocks(n: int, pairs_per_block: int = DIFFERENCE_BLOCK_PAIRS
 
 def difference_block(areas_path: Path, start: int, stop: int) -> pa.Table:
     """γ (eq. 3) of every pair (i, j > i) with i in [start, stop), as (i, j, gamma) rows."""
-    areas = store.areas_from_table(store.read_table(Path(areas_path).parent,
-                                                    Path(areas_path).stem,
-                                                    schema="contact_areas"))
+    areas = store.areas_from_table(store.read_table_at(areas_path, "contact_areas"))
     n = len(areas)
     i, j = np.triu_indices(n, k=1)
     keep = (i >= start) & (i < stop)
@@ -123,8 +121,7 @@ def merge_difference_blocks(blocks: list[pa.Table], n: int) -> pa.Table:
 
 
 def _gamma(differences_path: Path, n: int) -> np.ndarray:
-    path = Path(differences_path)
-    return store.gamma_from_table(store.read_table(path.parent, path.stem, schema="differences"),
+    return store.gamma_from_table(store.read_table_at(differences_path, "differences"),
                                   n)
 
 
@@ -145,8 +142,7 @@ def primitive_tables(areas_path: Path, differences_path: Path,
                      clusterings: list[Clustering], params: DesignParams) -> dict[str, pa.Table]:
     """The elbow of W(K) over the clusterings and the chosen assignment → the ``elbow`` and
     ``primitives`` tables."""
-    path = Path(areas_path)
-    ids = store.read_table(path.parent, path.stem, schema="contact_areas").column(
+    ids = store.read_table_at(areas_path, "contact_areas").column(
         "area_id").to_pylist()
     result = elbow_of(_gamma(differences_path, len(ids)), clusterings)
     if params.k is not None:
@@ -166,8 +162,7 @@ def fingertip_name(primitive: int) -> str:
 
 def primitives(primitives_path: Path) -> list[int]:
     """The primitives of a stored assignment, in order."""
-    path = Path(primitives_path)
-    return sorted(set(store.read_table(path.parent, path.stem, schema="primitives").column(
+    return sorted(set(store.read_table_at(primitives_path, "primitives").column(
         "primitive").to_pylist()))
 
 
@@ -175,10 +170,8 @@ def design_primitive(areas_path: Path, primitives_path: Path, primitive: int,
                      params: DesignParams) -> dict[str, list[dict[str, Any]]]:
     """The SQP fingertip of one primitive (eq. 8-10) and its residuals beside the flat tip's on
     the same member areas → ``fingertips`` and ``design_residuals`` rows."""
-    a_path, p_path = Path(areas_path), Path(primitives_path)
-    areas = store.areas_from_table(store.read_table(a_path.parent, a_path.stem,
-                                                    schema="contact_areas"))
-    prim = store.read_table(p_path.parent, p_path.stem, schema="primitives").column(
+    areas = store.areas_from_table(store.read_table_at(areas_path, "contact_areas"))
+    prim = store.read_table_at(primitives_path, "primitives").column(
         "primitive").to_pylist()
     members = [a for a, p in zip(areas, prim, strict=True) if p == primitive]
     if not members:
@@ -210,12 +203,11 @@ def merge_rows(parts: list[dict[str, list[dict[str, Any]]]]) -> dict[str, pa.Tab
 
 def stored_fingertip(fingertips_path: Path, name: str) -> dict[str, Any]:
     """One row of a ``fingertips`` table by fingertip name."""
-    path = Path(fingertips_path)
-    rows = store.read_table(path.parent, path.stem, schema="fingertips").to_pylist()
+    rows = store.read_table_at(fingertips_path, "fingertips").to_pylist()
     for row in rows:
         if row["fingertip"] == name:
             return dict(row)
-    raise TipforgeError(f"no fingertip {name!r} in {str(path)!r} (it has "
+    raise TipforgeError(f"no fingertip {name!r} in {str(fingertips_path)!r} (it has "
                         f"{', '.join(r['fingertip'] for r in rows)})")
 
 
@@ -271,9 +263,8 @@ def pair_name(a: str, b: str) -> str:
 
 def load_designs(fingertips_path: Path) -> dict[str, Design]:
     """The fingertip designs of a ``fingertips`` table by name."""
-    path = Path(fingertips_path)
     return {r["fingertip"]: store.design_from_row(r)
-            for r in store.read_table(path.parent, path.stem, schema="fingertips").to_pylist()}
+            for r in store.read_table_at(fingertips_path, "fingertips").to_pylist()}
 
 
 def plan_seed(obj: CatalogObject, params: EvaluateParams) -> int:
@@ -448,8 +439,7 @@ def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
 
 def stability_summary(run_dir: Path) -> list[str]:
     """:func:`stability_wins` in words."""
-    stab = store.read_table(run_dir, "stability")
-    if stab.num_rows == 0:
+    if store.row_count(Path(run_dir) / "stability.parquet") == 0:
         return ["stability: no feasible grasp to test"]
     lines = [f"{r['pair']} beats flat-flat: break force on {r['break_force_wins']}/"
              f"{r['objects']} objects, robustness on {r['robustness_wins']}/"
@@ -467,15 +457,9 @@ def training_objects(catalog: Catalog) -> list[CatalogObject]:
     return objects
 
 
-def row_count(table_path: Path) -> int:
-    """Rows of a stored table (from its footer, without reading it)."""
-    return store.row_count(table_path)
-
-
 def fingertip_names(fingertips_path: Path) -> list[str]:
     """The fingertips of a ``fingertips`` table, designed ones first, then flat."""
-    path = Path(fingertips_path)
-    return store.read_table(path.parent, path.stem, schema="fingertips").column(
+    return store.read_table_at(fingertips_path, "fingertips").column(
         "fingertip").to_pylist()
 
 

@@ -234,6 +234,12 @@ def read_table(run_dir: str | Path, name: str, schema: str | None = None) -> pa.
     return check_table(schema or name, pq.read_table(path))
 
 
+def read_table_at(path: str | Path, schema: str) -> pa.Table:
+    """A table given by its file path (``<run>/<name>.parquet``), checked against ``schema``."""
+    p = Path(path)
+    return read_table(p.parent, p.stem, schema=schema)
+
+
 def points_array(arrays: Sequence[np.ndarray]) -> pa.Array:
     """A list<fixed_size_list<float64, 3>> Arrow array from (n_i, 3) float arrays."""
     counts = np.array([len(a) for a in arrays], dtype=np.int32)
