@@ -23,7 +23,16 @@ The objective (eq. 10) is ``Σ_i γ(τ(ρ), C_i)``. With the nearest-neighbour a
 fixed each residual is linear in the control heights, so the gradient is exact wherever the
 assignment does not change (almost everywhere). ``scipy.optimize.minimize(method="SLSQP")``
 minimises it from the least-squares fit of z at the areas' (x, y) (a linear problem), in
-millimetres so that SLSQP's tolerances apply to a well-scaled objective.
+millimetres so that SLSQP's tolerances apply to a well-scaled objective, in two stages:
+
+1. SLSQP on eq. 10 itself, the assignment recomputed at every evaluation, until an iteration
+   gains less than ``STAGE1_RTOL`` of the start's objective (past that the line searches fail on
+   the assignment's kinks);
+2. assign-and-solve rounds: fix the assignment, solve the then quadratic eq. 10 by SLSQP (in
+   diagonally scaled heights), reassign, until reassigning no longer lowers eq. 10. That fixed
+   point is the convergence certificate; a design without one is reported as not converged.
+
+Each evaluation makes one nearest-neighbour pass, and its assignment is reused by stage 2.
 """
 
 from __future__ import annotations
@@ -59,6 +68,14 @@ BOX_SLACK = 1e-6
 #: at the fixed point (measured: the training primitives settle in 3-12 rounds).
 MAX_ROUNDS = 50
 FIXED_POINT_RTOL = 1e-9
+#: Stage 1 (SLSQP on eq. 10 with the assignment recomputed at every evaluation) stops when an
+#: iteration gains less than this fraction of the start's objective; stage 2 takes over.
+#: Measured on the training primitives and a synthetic one (bench/fingertip.py): 1e-5 keeps the
+#: final objective within 0.1% of running stage 1 to SLSQP's own ftol, at a fifth of the time.
+STAGE1_RTOL = 1e-5
+#: Smallest variable scale, relative to the largest (a control point no area point sees would
+#: otherwise get scale 0).
+SCALE_FLOOR = 1e-6
 #: Internal length unit of the optimisation: millimetres.
 MM = 1e3
 
@@ -147,16 +164,38 @@ class _Surface:
         """γ per area (mm², eq. 3 with the area as source) and, if asked, the gradient of their
         sum with respect to z: with the nearest-neighbour assignment fixed, each residual is
         linear in z, so the gradient is exact wherever the assignment does not change."""
-        p = np.concatenate(areas)
+        gam, grad, _ = self.evaluate(z, _Areas.stack(areas), want_grad)
+        return gam, grad
+
+    def evaluate(self, z: FloatArray, areas: _Areas, want_grad: bool
+                 ) -> tuple[FloatArray, FloatArray | None, np.ndarray]:
+        """``residuals`` plus the nearest grid point of every area point (the assignment)."""
+        _, idx = cKDTree(self.points(z)).query(areas.points)
+        b = self.grid_basis[idx]
+        r = areas.points[:, 2] - b @ z
+        gam = np.bincount(areas.owner, weights=r * r, minlength=areas.count) / areas.sizes
+        if not want_grad:
+            return gam, None, idx
+        return gam, -2.0 * ((r * areas.weight) @ b), idx
+
+
+@dataclass(frozen=True)
+class _Areas:
+    """The areas of a primitive stacked: points (mm), the owner of each point and eq. 10's
+    per-point weight 1/|C_i|."""
+
+    points: FloatArray
+    owner: np.ndarray
+    sizes: np.ndarray
+    weight: FloatArray
+    count: int
+
+    @classmethod
+    def stack(cls, areas: Sequence[FloatArray]) -> _Areas:
         sizes = np.array([len(a) for a in areas])
         owner = np.repeat(np.arange(len(areas)), sizes)
-        _, idx = cKDTree(self.points(z)).query(p)
-        b = self.grid_basis[idx]
-        r = p[:, 2] - b @ z
-        gam = np.bincount(owner, weights=r * r, minlength=len(areas)) / sizes
-        if not want_grad:
-            return gam, None
-        return gam, -2.0 * ((r / sizes[owner]) @ b)
+        return cls(points=np.concatenate(areas), owner=owner, sizes=sizes,
+                   weight=1.0 / sizes[owner], count=len(areas))
 
 
 def _least_squares_start(surface: _Surface, areas: Sequence[FloatArray], n_ctrl: int
@@ -256,60 +295,76 @@ def design(
     # footprint that no area covers cannot run off into spikes.
     bounds = [(-tip.depth * MM / 2, tip.depth * MM / 2)] * n_ctrl
     z0 = np.clip(_least_squares_start(surface, pts, n_ctrl), bounds[0][0], bounds[0][1])
+    stacked = _Areas.stack(pts)
     evaluations = [0]
-    p_all = np.concatenate(pts)
-    sizes = np.array([len(a) for a in pts])
-    weight = 1.0 / np.repeat(sizes, sizes)
+    last: dict[str, Any] = {}
+
+    def evaluate(z: FloatArray, want_grad: bool) -> tuple[float, FloatArray | None]:
+        evaluations[0] += 1
+        gam, grad, idx = surface.evaluate(z, stacked, want_grad)
+        last.update(z=z.copy(), gam=gam, idx=idx)  # reused by stage 2: one pass per point z
+        return float(gam.sum()), grad
 
     def total(z: FloatArray) -> float:
-        evaluations[0] += 1
-        return float(surface.residuals(z, pts, want_grad=False)[0].sum())
+        return evaluate(z, False)[0]
 
-    def total_and_grad(z: FloatArray) -> tuple[float, FloatArray]:
-        evaluations[0] += 1
-        gam, grad = surface.residuals(z, pts, want_grad=True)
-        assert grad is not None
-        return float(gam.sum()), grad
+    def total_and_grad(z: FloatArray) -> tuple[float, FloatArray | None]:
+        return evaluate(z, True)
 
     initial = total(z0)
     # Stage 1: SLSQP on eq. 10 itself; the nearest neighbours are recomputed at every
-    # evaluation, so the objective is piecewise smooth and SLSQP may stop on its iteration limit
-    # (expected; stage 2 certifies the result).
+    # evaluation, so the objective is piecewise quadratic. SLSQP runs until an iteration gains
+    # less than STAGE1_RTOL of the start's objective: past that it chases the assignment's kinks
+    # with failing line searches (measured on the training primitives: 80-90% of its
+    # evaluations bought the last 0.6%), which stage 2 settles exactly in a few rounds.
+    stage1_ftol = max(float(ftol), STAGE1_RTOL * initial)
     if gradient == "analytic":
         res = minimize(total_and_grad, z0, jac=True, method="SLSQP", bounds=bounds,
-                       options={"maxiter": int(max_iter), "ftol": float(ftol)})
+                       options={"maxiter": int(max_iter), "ftol": stage1_ftol})
     else:
         res = minimize(total, z0, jac=None, method="SLSQP", bounds=bounds,
-                       options={"maxiter": int(max_iter), "ftol": float(ftol)})
+                       options={"maxiter": int(max_iter), "ftol": stage1_ftol})
     iterations = int(res.nit)
-    z, current = z0, initial
-    direct = total(np.asarray(res.x, dtype=np.float64))
+    z, current, gam, idx = z0, initial, None, None
+    x1 = np.asarray(res.x, dtype=np.float64)
+    direct = (float(last["gam"].sum()) if np.array_equal(last["z"], x1) else total(x1))
     if direct < current:
-        z, current = np.asarray(res.x, dtype=np.float64), direct
+        z, current = x1, direct
+    if not np.array_equal(last["z"], z):
+        total(z)
+    gam, idx = last["gam"], last["idx"]
     # Stage 2: assign-and-solve rounds to a fixed point, the convergence certificate.
     rounds, converged, status = 0, False, ""
+    lo, hi = bounds[0]
     for rounds in range(1, MAX_ROUNDS + 1):
         # Fix the nearest-neighbour assignment at z: eq. 10 becomes a quadratic in z.
-        _, idx = cKDTree(surface.points(z)).query(p_all)
         b = surface.grid_basis[idx]
+        # SLSQP solves the quadratic in scaled heights y = z · scale, scale_j = √H_jj (H its
+        # Hessian): control points that few area points see have tiny curvature, and SLSQP's
+        # BFGS model, which starts from the identity, needs many iterations to learn them
+        # (measured: 3-4x fewer iterations). A diagonal scaling keeps the bounds a box.
+        h_diag = 2.0 * (stacked.weight @ (b * b))
+        scale = np.sqrt(np.maximum(h_diag, SCALE_FLOOR * h_diag.max()))
+        y_bounds = list(zip(lo * scale, hi * scale, strict=True))
 
-        def fixed(zz: FloatArray, b: FloatArray = b) -> float:
+        def fixed(y: FloatArray, b: FloatArray = b, scale: FloatArray = scale) -> float:
             evaluations[0] += 1
-            r = p_all[:, 2] - b @ zz
-            return float(np.sum(weight * r * r))
+            r = stacked.points[:, 2] - b @ (y / scale)
+            return float(np.sum(stacked.weight * r * r))
 
-        def fixed_grad(zz: FloatArray, b: FloatArray = b) -> FloatArray:
-            r = p_all[:, 2] - b @ zz
-            return np.asarray(-2.0 * ((weight * r) @ b))
+        def fixed_grad(y: FloatArray, b: FloatArray = b, scale: FloatArray = scale
+                       ) -> FloatArray:
+            r = stacked.points[:, 2] - b @ (y / scale)
+            return np.asarray(-2.0 * ((stacked.weight * r) @ b)) / scale
 
-        res = minimize(fixed, z, jac=fixed_grad if gradient == "analytic" else None,
-                       method="SLSQP", bounds=bounds,
+        res = minimize(fixed, z * scale, jac=fixed_grad if gradient == "analytic" else None,
+                       method="SLSQP", bounds=y_bounds,
                        options={"maxiter": int(max_iter), "ftol": float(ftol)})
         iterations += int(res.nit)
         if not res.success:
             status = f"SLSQP failed in round {rounds}: {res.message}"
             break
-        candidate = np.asarray(res.x, dtype=np.float64)
+        candidate = np.asarray(res.x, dtype=np.float64) / scale
         value = total(candidate)
         if value >= current * (1.0 - FIXED_POINT_RTOL):
             # The new assignment no longer lowers eq. 10: a fixed point of assign-and-solve.
@@ -317,11 +372,11 @@ def design(
             status = (f"converged: nearest-neighbour assignment settled after {rounds} "
                       f"round{'s' if rounds > 1 else ''} of SLSQP")
             break
-        z, current = candidate, value
+        z, current, gam, idx = candidate, value, last["gam"], last["idx"]
     else:
         status = f"no fixed point within {MAX_ROUNDS} rounds"
-    gam = np.empty(len(pts))
-    gam[order] = surface.residuals(z, pts, want_grad=False)[0]
+    assert gam is not None
+    gam = gam[np.argsort(order)]
     if strict and not converged:
         raise FingertipError(f"fingertip design did not converge: {status}")
     return Design(
