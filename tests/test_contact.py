@@ -160,3 +160,27 @@ def test_difference_target_equals_difference(rng):
     part = sum(t.partial_sums(areas[:2], 4, k) for k in range(4)) / np.array([40, 120])
     assert np.allclose(part, full, rtol=1e-12)
     assert np.all(t.partial_sums(areas[:2], 4) / np.array([40, 120]) <= full)
+
+
+@pytest.mark.parametrize("level", [0.0, -0.0013])
+def test_flat_difference_target_needs_no_query(rng, level):
+    """A target with one common z (a flat fingertip) skips the nearest-neighbour query: the
+    nearest point's z is that z whichever point it is, so γ is bit-for-bit difference()'s."""
+    from tipforge.contact import DifferenceTarget
+
+    xy = rng.uniform(-0.01, 0.01, size=(500, 2))
+    target = np.column_stack([xy, np.full(500, level)])
+    areas = [rng.normal(scale=0.004, size=(n, 3)) for n in (40, 120, 499)]
+    t = DifferenceTarget(target)
+    assert t.level == level
+
+    def no_query(*args, **kwargs):
+        raise AssertionError("a flat target must not query its KD-tree")
+
+    t.tree = type("NoTree", (), {"query": no_query})()
+    assert np.array_equal(t.gammas(areas), [difference(target, a) for a in areas])
+    assert np.allclose(t.partial_sums(areas, 1), [np.sum((a[:, 2] - level) ** 2)
+                                                  for a in areas], rtol=1e-12, atol=0)
+    bumped = target.copy()
+    bumped[7, 2] += 1e-12  # one point off the plane: the query is needed again
+    assert DifferenceTarget(bumped).level is None

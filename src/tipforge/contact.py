@@ -261,11 +261,24 @@ class DifferenceTarget:
     ----------
     points : (m, 3) float
     tree : scipy.spatial.cKDTree over ``points``
+    level : float or None
+        The common z of every target point when they all have the same one (a flat fingertip):
+        then whichever point is nearest, its z is ``level``, so eq. 3's terms need no
+        nearest-neighbour query and are bit-for-bit those of one.
     """
 
     def __init__(self, points: ArrayLike, leafsize: int = 16) -> None:
         self.points = check_points(points, "target points", allow_empty=False)
         self.tree = cKDTree(self.points, leafsize=leafsize)
+        z = self.points[:, 2]
+        self.level: float | None = float(z[0]) if np.all(z == z[0]) else None
+
+    def _nearest_z(self, stacked: FloatArray) -> FloatArray:
+        """z of each point's nearest target point (eq. 3's correspondence)."""
+        if self.level is not None:
+            return np.full(len(stacked), self.level)
+        _, nn = self.tree.query(stacked, workers=query_workers(len(stacked)))
+        return np.asarray(self.points[nn, 2])
 
     def gammas(self, areas: Sequence[FloatArray]) -> FloatArray:
         """γ(target, C) for each area, exactly as :func:`difference` computes it: one batched
@@ -281,8 +294,7 @@ class DifferenceTarget:
         small = np.flatnonzero(sizes < len(self.points))
         if len(small):
             stacked = np.concatenate([areas[int(i)] for i in small])
-            _, nn = self.tree.query(stacked, workers=query_workers(len(stacked)))
-            sq = (stacked[:, 2] - self.points[nn, 2]) ** 2
+            sq = (stacked[:, 2] - self._nearest_z(stacked)) ** 2
             bounds = np.concatenate([[0], np.cumsum(sizes[small])])
             # np.mean per area, as difference() does (same summation, same rounding)
             out[small] = [np.mean(sq[a:b]) for a, b in itertools.pairwise(bounds)]
@@ -303,7 +315,6 @@ class DifferenceTarget:
         subsets = [a[offset::stride] for a in areas]
         sizes = np.array([len(a) for a in subsets], dtype=np.int64)
         stacked = np.concatenate(subsets)
-        _, nn = self.tree.query(stacked, workers=query_workers(len(stacked)))
-        sq = (stacked[:, 2] - self.points[nn, 2]) ** 2
+        sq = (stacked[:, 2] - self._nearest_z(stacked)) ** 2
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         return np.asarray(np.add.reduceat(sq, starts))
