@@ -313,7 +313,8 @@ def design(
 
     initial = total(z0)
     # Stage 1: SLSQP on eq. 10 itself; the nearest neighbours are recomputed at every
-    # evaluation, so the objective is piecewise quadratic. SLSQP runs until an iteration gains
+    # evaluation, so the objective is piecewise quadratic, with jumps where a nearest
+    # neighbour changes. SLSQP runs until an iteration gains
     # less than STAGE1_RTOL of the start's objective: past that it chases the assignment's kinks
     # with failing line searches (measured on the training primitives: 80-90% of its
     # evaluations bought the last 0.6%), which stage 2 settles exactly in a few rounds.
@@ -325,14 +326,13 @@ def design(
         res = minimize(total, z0, jac=None, method="SLSQP", bounds=bounds,
                        options={"maxiter": int(max_iter), "ftol": stage1_ftol})
     iterations = int(res.nit)
-    z, current, gam, idx = z0, initial, None, None
-    x1 = np.asarray(res.x, dtype=np.float64)
-    direct = (float(last["gam"].sum()) if np.array_equal(last["z"], x1) else total(x1))
-    if direct < current:
-        z, current = x1, direct
+    z = np.asarray(res.x, dtype=np.float64)
     if not np.array_equal(last["z"], z):
         total(z)
-    gam, idx = last["gam"], last["idx"]
+    if float(last["gam"].sum()) >= initial:  # stage 1 did not improve: stage 2 from the start
+        z = z0
+        total(z)
+    current, gam, idx = float(last["gam"].sum()), last["gam"], last["idx"]
     # Stage 2: assign-and-solve rounds to a fixed point, the convergence certificate.
     rounds, converged, status = 0, False, ""
     lo, hi = bounds[0]
@@ -375,8 +375,7 @@ def design(
         z, current, gam, idx = candidate, value, last["gam"], last["idx"]
     else:
         status = f"no fixed point within {MAX_ROUNDS} rounds"
-    assert gam is not None
-    gam = gam[np.argsort(order)]
+    gam = gam[np.argsort(order)]  # back to the input order
     if strict and not converged:
         raise FingertipError(f"fingertip design did not converge: {status}")
     return Design(
