@@ -306,6 +306,65 @@ class _SuffixBudget(Exception):
 SUFFIX_MIN_BUDGET = 20_000
 
 
+#: Suffixes of at most this many areas get the exact smallest in-class difference of every class
+#: size by enumerating their 2^m subsets (2^20 doubles: 8 MB, about 0.1 s); longer suffixes get
+#: a recursive lower bound of it.
+EXACT_SUBSET_AREAS = 20
+
+
+def _size_increments(g: FloatArray) -> list[FloatArray]:
+    """For each suffix start s, the increments of a convex lower bound of
+    ``G_s(m) = min over m-subsets T of areas s..N-1 of Γ(T)``, m = 0..N-s.
+
+    Used by the class-size bound: after the areas before s are assigned, a class c that takes
+    m of the remaining areas pays at least the m smallest of its increments ``2 S[c, j]`` plus
+    ``G_s(m)``. With ``G_s`` replaced by its lower convex hull each class's cost is convex in m,
+    so the cheapest split of the remaining areas into class sizes is the sum of the smallest
+    (N - s) increments over all classes. This counts what the Russian-doll bound cannot: areas
+    that all prefer the same class must share it, and pay their pairs.
+    """
+    n = len(g)
+    out: list[FloatArray] = [np.zeros(0)] * (n + 1)
+    cost = np.zeros(1)                      # Γ of every subset of the current suffix
+    count = np.zeros(1, dtype=np.int64)     # its size
+    best = np.zeros(1)                      # G of the current suffix, by size
+    for start in range(n - 1, -1, -1):
+        m_prev = n - start - 1
+        later = g[start, start + 1:]
+        if m_prev < EXACT_SUBSET_AREAS:
+            # subsets of start..N-1: those of start+1..N-1, without and with `start`
+            # (bit b of a mask is area N-1-b, so `start` is the new highest bit)
+            w = np.zeros(1)
+            for b in range(m_prev):
+                w = np.concatenate([w, w + g[start, n - 1 - b]])
+            cost = np.concatenate([cost, cost + 2.0 * w])
+            count = np.concatenate([count, count + 1])
+            best = np.full(m_prev + 2, np.inf)
+            np.minimum.at(best, count, cost)
+        else:
+            # T either leaves `start` out, or holds it and m-1 later areas: then Γ(T) is at
+            # least G(m-1) of the later areas plus twice the m-1 smallest γ from `start`
+            smallest = np.concatenate([[0.0], np.cumsum(np.sort(later))])
+            with_start = np.concatenate([[np.inf], best + 2.0 * smallest])
+            best = np.minimum(np.concatenate([best, [np.inf]]), with_start)
+        out[start] = np.diff(_lower_convex_hull(best))
+    return out
+
+
+def _lower_convex_hull(values: FloatArray) -> FloatArray:
+    """The greatest convex sequence below ``values`` (values at 0..m)."""
+    hull: list[int] = []
+    for i in range(len(values)):
+        while len(hull) >= 2:
+            a, b = hull[-2], hull[-1]
+            if (values[b] - values[a]) * (i - a) >= (values[i] - values[a]) * (b - a):
+                hull.pop()
+            else:
+                break
+        hull.append(i)
+    return np.interp(np.arange(len(values)), hull, values[hull])
+
+
 class _BranchAndBound:
     """Depth-first branch and bound with Russian-doll suffix bounds (see the module doc)."""
 
@@ -316,6 +375,7 @@ class _BranchAndBound:
         self.expanded = 0
         self.suffix_opt = np.zeros(self.n + 1)
         self.suffix_limit = np.inf
+        self.size_increments = _size_increments(g)
 
     def _tick(self) -> None:
         self.expanded += 1
@@ -335,6 +395,7 @@ class _BranchAndBound:
         lab = np.zeros(n - start, dtype=np.int64)
         s = np.zeros((k, n))  # S[c, j]: Σ γ between class c's assigned areas and area j
         suffix_opt = self.suffix_opt
+        size_increments = self.size_increments
         classes = np.arange(k)
 
         def dfs(t: int, cost: float, used: int) -> None:
@@ -342,12 +403,23 @@ class _BranchAndBound:
             self._tick()
             row = g[t]
             n_opt = min(used + 1, k)
+            children = classes[:n_opt]
             steps = 2.0 * s[:n_opt, t]
             if used < k:
                 steps[used] = 0.0
             child = cost + steps
             lbs = child + suffix_opt[t + 1]
             rest = t + 1
+            if rest < n:
+                # class-size bound: each child's completion, as sizes of its classes (module doc)
+                inc = size_increments[rest]
+                base = 2.0 * np.sort(s[:, rest:], axis=1) + inc
+                moved = 2.0 * np.sort(s[:n_opt, rest:] + row[rest:], axis=1) + inc
+                per_child = np.repeat(base[None], n_opt, axis=0)
+                per_child[children, children] = moved
+                m = n - rest
+                flat = per_child.reshape(n_opt, -1)
+                size_lb = child + np.partition(flat, m - 1, axis=1)[:, :m].sum(axis=1)
             if rest < n and n_opt == k:
                 # after putting t in class c, every later area j adds at least
                 # 2 min_c' S'[c', j], with S' = S plus γ_t· on row c: computed for all c at once
@@ -361,6 +433,8 @@ class _BranchAndBound:
                     lbs[used] += 2.0 * float(np.sum(np.minimum(excl[used], row[rest:])))
                     plus = plus[:used]
                 lbs[: len(plus)] += 2.0 * plus.sum(axis=1)
+            if rest < n:
+                lbs = np.maximum(lbs, size_lb)
             limit = best[0] * (1.0 - BOUND_RTOL)
             for c in np.argsort(lbs, kind="stable"):
                 if lbs[c] >= limit:
