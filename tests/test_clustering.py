@@ -68,6 +68,44 @@ def test_exact_and_ucs_equal_brute_force_heuristic_never_below(kind, n, k, seed)
         assert r.cost == in_class_difference(g, r.labels)
 
 
+def smallest_in_class_difference(g: np.ndarray, start: int) -> np.ndarray:
+    """G(m): the smallest Γ of any m of the areas start..N-1, m = 0..N-start, by enumeration."""
+    areas = range(start, len(g))
+    return np.array([min(g[np.ix_(t, t)].sum() for t in map(list, itertools.combinations(
+        areas, m))) if m else 0.0 for m in range(len(areas) + 1)])
+
+
+@pytest.mark.parametrize("exact_areas", [20, 3])
+def test_class_size_bound_is_below_the_smallest_in_class_difference(monkeypatch, exact_areas):
+    """The class-size bound's G, exact (subset enumeration) or recursive (suffixes longer than
+    EXACT_SUBSET_AREAS), is a convex lower bound of the true smallest Γ per size."""
+    import tipforge.clustering as clustering
+
+    monkeypatch.setattr(clustering, "EXACT_SUBSET_AREAS", exact_areas)
+    g = uniform(9, 7)
+    increments = clustering._size_increments(g)
+    for start in range(len(g)):
+        inc = increments[start]
+        hull = np.concatenate([[0.0], np.cumsum(inc)])
+        truth = smallest_in_class_difference(g, start)
+        assert len(hull) == len(truth)
+        assert np.all(hull <= truth + 1e-12)
+        assert np.all(np.diff(inc) >= -1e-12)  # convex
+        if len(g) - start <= exact_areas:
+            assert hull[-1] == pytest.approx(truth[-1]) and hull[1] == 0.0
+
+
+@pytest.mark.parametrize("exact_areas", [20, 2])
+def test_exact_with_recursive_size_bound_equals_brute_force(monkeypatch, exact_areas):
+    import tipforge.clustering as clustering
+
+    monkeypatch.setattr(clustering, "EXACT_SUBSET_AREAS", exact_areas)
+    for seed, (n, k) in enumerate([(9, 3), (10, 4), (10, 2)]):
+        g = uniform(n, 40 + seed)
+        r = cluster(g, k)
+        assert r.optimal and abs(r.cost - brute_force(g, k)) <= 1e-9 * r.cost
+
+
 @pytest.mark.parametrize(("n", "k", "seed"), [(11, 3, 0), (12, 3, 1), (12, 4, 2), (13, 3, 3),
                                               (14, 2, 4), (14, 3, 5)])
 def test_exact_equals_ucs_up_to_14(n, k, seed):

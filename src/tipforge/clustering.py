@@ -15,8 +15,17 @@ unordered pair twice; DESIGN.md). Three methods:
     the bound is ``cost so far + Σ_{j ≥ t} min_c 2·S[c, j] + opt(t..N-1)``, where ``S[c, j]`` is
     the running sum of γ between class c and area j (kept incrementally: expanding a node is
     O(K) plus one row update). The first term of the bound counts assigned-unassigned pairs, the
-    second unassigned-unassigned pairs; they are disjoint, so the bound is admissible. The
-    incumbent comes from the heuristic. Same optimum as ``ucs``, proven.
+    second unassigned-unassigned pairs; they are disjoint, so the bound is admissible. It is
+    maxed with a class-size bound that couples the two: a class c that takes m of the
+    unassigned areas pays at least its m smallest ``2 S[c, j]`` plus ``G(m)``, the smallest
+    in-class difference of any m unassigned areas (exact by subset enumeration for suffixes of
+    up to ``EXACT_SUBSET_AREAS`` areas, a recursive lower bound beyond); with G replaced by its
+    lower convex hull every class's cost is convex in m, so the cheapest split into class sizes
+    is the sum of the smallest increments over all classes. The Russian-doll bound lets every
+    area take its cheapest class for free; this one charges areas that crowd into one class
+    for their pairs (measured on uniform random N = 16, K = 4: 11-36× fewer expansions than the
+    Russian-doll bound alone). The incumbent comes from the heuristic. Same optimum as
+    ``ucs``, proven.
 ``heuristic``
     k-medoids++ seeding, then single-area moves and pairwise swaps until no move improves,
     restarted many times. Not proven: ``optimal=False`` with a lower bound (the sum of the
