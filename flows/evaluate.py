@@ -16,13 +16,18 @@ from tasks.evaluate import plan_grasp
 from tasks.report import publish_table
 from tipforge import stages
 from tipforge.catalog import load_catalog, shipped_catalog
-from tipforge.defaults import DEFAULT_SEED
+from tipforge.defaults import (
+    DEFAULT_SEED,
+    PIPELINE_PLANNER_ITERATIONS,
+    PIPELINE_ROBUSTNESS_SAMPLES,
+)
 
 
 @flow(name="evaluate", log_prints=True)
 def evaluate(run_dir: str, benchmark: str | None = None, seed: int = DEFAULT_SEED,
-             iterations: int = 9, robustness_samples: int = 24, pairs: list[str] | None = None
-             ) -> State[dict[str, Any]]:
+             iterations: int = PIPELINE_PLANNER_ITERATIONS,
+             robustness_samples: int = PIPELINE_ROBUSTNESS_SAMPLES,
+             pairs: list[str] | None = None) -> State[dict[str, Any]]:
     """Plan and score every (object, pair) of the benchmark with the run's fingertips.
 
     Ends Completed when every plan was made (feasible or not), Failed, with the count and the

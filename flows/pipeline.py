@@ -13,14 +13,20 @@ from flows.evaluate import evaluate
 from flows.runners import task_runner
 from tasks import persist
 from tasks.report import build_report, publish_report
-from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
+from tipforge.defaults import (
+    DEFAULT_SEED,
+    PIPELINE_PLANNER_ITERATIONS,
+    PIPELINE_ROBUSTNESS_SAMPLES,
+    SAMPLING_DENSITY,
+)
 
 
 @flow(name="pipeline", log_prints=True)
 def pipeline(training: str | None = None, benchmark: str | None = None,
              runs_root: str = "runs", run_dir: str | None = None, seed: int = DEFAULT_SEED,
-             density: float = SAMPLING_DENSITY, k: int | None = None, iterations: int = 9,
-             robustness_samples: int = 24, pairs: list[str] | None = None,
+             density: float = SAMPLING_DENSITY, k: int | None = None,
+             iterations: int = PIPELINE_PLANNER_ITERATIONS,
+             robustness_samples: int = PIPELINE_ROBUSTNESS_SAMPLES, pairs: list[str] | None = None,
              runner: str = "threads", workers: int | None = None,
              dask_address: str | None = None) -> State[dict[str, Any]]:
     """Design fingertips on the training catalog (default: shipped), evaluate them against the

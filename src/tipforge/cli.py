@@ -17,7 +17,12 @@ from typing import Annotated, Any
 import typer
 
 from tipforge.catalog import load_catalog, shipped_catalog
-from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
+from tipforge.defaults import (
+    DEFAULT_SEED,
+    PIPELINE_PLANNER_ITERATIONS,
+    PIPELINE_ROBUSTNESS_SAMPLES,
+    SAMPLING_DENSITY,
+)
 from tipforge.errors import TipforgeError
 
 app = typer.Typer(no_args_is_help=True, add_completion=False,
@@ -163,8 +168,8 @@ def run(
     seed: Seed = DEFAULT_SEED,
     density: Density = SAMPLING_DENSITY,
     k: FixedK = None,
-    iterations: Iterations = 9,
-    robustness_samples: RobustnessSamples = 24,
+    iterations: Iterations = PIPELINE_PLANNER_ITERATIONS,
+    robustness_samples: RobustnessSamples = PIPELINE_ROBUSTNESS_SAMPLES,
     pair: Pairs = None,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,
@@ -247,8 +252,8 @@ def evaluate(
     run_dir: Annotated[Path, typer.Argument(help="A run directory with fingertip designs")],
     benchmark: Benchmark = None,
     seed: Seed = DEFAULT_SEED,
-    iterations: Iterations = 9,
-    robustness_samples: RobustnessSamples = 24,
+    iterations: Iterations = PIPELINE_PLANNER_ITERATIONS,
+    robustness_samples: RobustnessSamples = PIPELINE_ROBUSTNESS_SAMPLES,
     pair: Pairs = None,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,

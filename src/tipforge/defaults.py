@@ -59,3 +59,12 @@ SYMMETRY_RTOL = 1e-9
 #: Seed used when a run is given none (the paper's date of publication, 2018-01-04), recorded
 #: in the run manifest so a run is reproducible.
 DEFAULT_SEED = 20180104
+#: Planner samples per range in the pipeline's evaluate stage: it plans every (object, pair)
+#: of the benchmark (70 plans for K = 3), and 9 keeps the default run within minutes on a
+#: laptop; an odd count puts α = β = 0 (the search frame's axes) on the first level's grid,
+#: where axis-aligned objects have their antipodal lines. PlannerParams' own default is 16.
+PIPELINE_PLANNER_ITERATIONS = 9
+#: Monte Carlo robustness samples per grasp in the evaluate stage: 24 keeps the default run
+#: of 70 plans within about two minutes here (robustness() itself defaults to 200, for a study
+#: of a few grasps).
+PIPELINE_ROBUSTNESS_SAMPLES = 24

@@ -23,7 +23,12 @@ from tipforge import store
 from tipforge.catalog import Catalog, CatalogObject
 from tipforge.clustering import Clustering, ClusteringError, cluster, elbow_of
 from tipforge.contact import TipShape, difference_pairs
-from tipforge.defaults import DEFAULT_SEED, SAMPLING_DENSITY
+from tipforge.defaults import (
+    DEFAULT_SEED,
+    PIPELINE_PLANNER_ITERATIONS,
+    PIPELINE_ROBUSTNESS_SAMPLES,
+    SAMPLING_DENSITY,
+)
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, export_3mf, export_stl, flat, solid
 from tipforge.planner import PlannerParams, plan
@@ -231,18 +236,15 @@ def export_printables(run_dir: Path, name: str, d: Design) -> list[Path]:
 class EvaluateParams:
     """Parameters of the evaluate stage (recorded in the manifest).
 
-    ``planner`` defaults to :class:`PlannerParams` with ``iterations=9``: the pipeline plans
-    every (object, pair) of the benchmark (70 plans for K = 3), and 9 samples per range keep
-    the default run within minutes on a laptop; an odd count puts α = β = 0 (the search
-    frame's axes) on the first level's grid, where axis-aligned objects have their antipodal
-    lines. Pass ``iterations=17`` for the finer grid.
+    ``planner`` defaults to :class:`PlannerParams` with ``defaults.PIPELINE_PLANNER_ITERATIONS``
+    (9; why there) samples per range. Pass ``iterations=17`` for the finer grid.
     """
 
-    planner: PlannerParams = field(default_factory=lambda: PlannerParams(iterations=9))
+    planner: PlannerParams = field(
+        default_factory=lambda: PlannerParams(iterations=PIPELINE_PLANNER_ITERATIONS))
     stability: StabilityParams = field(default_factory=StabilityParams)
-    #: Monte Carlo samples per grasp; 24 keeps the default run of 70 plans within about two
-    #: minutes here (robustness() itself defaults to 200, for a study of a few grasps).
-    robustness_samples: int = 24
+    #: Monte Carlo samples per grasp (``defaults.PIPELINE_ROBUSTNESS_SAMPLES``: why there)
+    robustness_samples: int = PIPELINE_ROBUSTNESS_SAMPLES
     seed: int = DEFAULT_SEED
     pairs: tuple[tuple[str, str], ...] | None = None
 
@@ -463,7 +465,8 @@ def fingertip_names(fingertips_path: Path) -> list[str]:
         "fingertip").to_pylist()
 
 
-def evaluate_params(seed: int = DEFAULT_SEED, iterations: int = 9, robustness_samples: int = 24,
+def evaluate_params(seed: int = DEFAULT_SEED, iterations: int = PIPELINE_PLANNER_ITERATIONS,
+                    robustness_samples: int = PIPELINE_ROBUSTNESS_SAMPLES,
                     pairs: list[str] | None = None) -> EvaluateParams:
     """:class:`EvaluateParams` from the flow's plain parameters; pairs as "I-II" strings."""
     parsed = None
