@@ -158,3 +158,48 @@ def test_a_catalog_names_its_gripper(tmp_path):
                    "extents: [0.04, 0.04, 0.04]}}\n")
     with pytest.raises(TipforgeError, match="escapes"):
         load_catalog(cat)
+
+
+@pytest.mark.parametrize("name", ["box", "bowl", "ring"])
+def test_the_verdict_does_not_depend_on_resolving_the_clearance(name):
+    """One verdict: the search's pass (verdicts only) and the final pass (verdict and resolved
+    clearance) accept exactly the same grasps, on random grasps near the surface of a box, a
+    thin-walled bowl and a ring (many near the borderline: contacts jittered by up to 2 mm)."""
+    from .test_planner import bowl
+
+    mesh = {"box": trimesh.creation.box(extents=[0.04, 0.05, 0.06]), "bowl": bowl(),
+            "ring": trimesh.creation.torus(major_radius=0.03, minor_radius=0.008)}[name]
+    gen = np.random.default_rng(7)
+    obj = ObjectDistance(RayScene(mesh), True)
+    pts, faces = trimesh.sample.sample_surface(mesh, 120, seed=3)
+    normals = mesh.face_normals[faces]
+    c1 = pts + gen.normal(scale=0.001, size=pts.shape)
+    # the second contact across the object along the inward normal, 2-40 mm away
+    c2 = c1 - normals * gen.uniform(0.002, 0.04, size=(len(pts), 1))
+    pointing = gen.normal(size=pts.shape)
+    s = np.full(len(pts), 0.003)
+    verdict = collision_free(GripperSpec(), obj, c1, c2, pointing, s, s, TIP, clearance_of=False)
+    final = collision_free(GripperSpec(), obj, c1, c2, pointing, s, s, TIP, clearance_of=True)
+    assert np.array_equal(verdict.free, final.free)
+    assert 0 < final.free.sum() < len(pts)  # both verdicts occur
+    ok = final.free
+    assert np.all(final.clearance[ok] >= verdict.clearance[ok] - 1e-12)  # resolved: not looser
+
+
+def test_probe_points_inside_a_box_are_collisions_the_cells_confirm():
+    """The probe filter is sound: every box it rejects, the certified cells reject too."""
+    from tipforge.gripper import probes_inside
+
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    obj = ObjectDistance(RayScene(mesh), True)
+    gen = np.random.default_rng(2)
+    k = 300
+    centres = gen.uniform(-0.05, 0.05, size=(k, 3))
+    rotations = np.stack([np.linalg.qr(gen.normal(size=(3, 3)))[0] for _ in range(k)])
+    halves = gen.uniform(0.002, 0.02, size=(k, 3))
+    probed = probes_inside(obj, centres, rotations, halves - 0.001)
+    cells = obj.probes.copy()
+    obj.probes = np.zeros((0, 3))  # the certified check alone
+    free, _ = boxes_free(obj, centres, rotations, halves, 0.001)
+    obj.probes = cells
+    assert probed.any() and not np.any(probed & free)

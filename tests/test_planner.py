@@ -340,18 +340,53 @@ def test_the_ring_from_a_centre_off_its_mid_plane(tips):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", range(5))
 @pytest.mark.parametrize(("name", "tip"), [("cone", "groove"), ("bowl", "flat")])
-def test_cone_and_thin_walled_bowl(tips, name, tip):
+def test_cone_and_thin_walled_bowl(tips, name, tip, seed):
+    """What the planner guarantees, for every seed: a grasp on the bowl's wall exists (a stock
+    gripper pinches it), so the search finds one, widening when its first level finds none (on
+    a thin wall the window of approach directions is narrow: at the locked versions seed 0's
+    first level has every one of its 333 candidates collide)."""
     # on the inside of a curved thin wall a groove's rigid base, 1.7 mm behind its contact,
     # meets the wall: the bowl is pinched with flat pads, as a stock gripper would
     mesh = bowl() if name == "bowl" else benchmark_mesh("cone")
-    r = plan(mesh, tips["flat"], tips[tip], PlannerParams(iterations=9), rng=0)
-    assert r.feasible, r.levels
+    r = plan(mesh, tips["flat"], tips[tip], PlannerParams(iterations=9), rng=seed)
+    assert r.feasible, (r.levels, r.note)
     spec = PlannerParams().gripper
     check_bodies(mesh, r.best, spec)
     if name == "bowl":
-        # the fingers pinch the wall: the contacts are the wall's two sides
+        # the fingers pinch the wall: the contacts are the wall's two sides (2 mm thick along
+        # its normal; a line through it within the friction cone crosses at most 2 / cos 26.6°
+        # = 2.24 mm of it)
         assert np.linalg.norm(r.best.c1 - r.best.c2) < 0.003
+    assert (r.widened > 0) == ("widening" in r.note)
+
+
+@pytest.mark.slow
+def test_a_search_whose_first_level_all_collides_widens_until_it_finds_the_grasp(tips):
+    """The bowl with flat pads: for a seed whose first level finds no candidate the gripper can
+    execute (without widening the plan is infeasible, every scored candidate rejected), the
+    default search widens and finds a grasp; a search that may not widen says why it has none."""
+    narrow = PlannerParams(iterations=9, widen=0)
+    for seed in range(10):
+        r = plan(bowl(), tips["flat"], tips["flat"], narrow, rng=seed)
+        if not r.feasible:
+            break
+    else:
+        pytest.skip("no seed in 0-9 whose first level all collides at these versions")
+    assert r.levels[0]["scored"] > 0 and r.levels[0]["rejected"] == r.levels[0]["scored"]
+    assert "collide" in r.note and "no widening" in r.note
+    wide = plan(bowl(), tips["flat"], tips["flat"], PlannerParams(iterations=9), rng=seed)
+    assert wide.feasible and wide.widened >= 1 and "widening" in wide.note
+    check_bodies(bowl(), wide.best, PlannerParams().gripper)
+
+
+def test_a_search_with_no_feasible_pair_says_so(tips):
+    """A sphere wider than the gripper opens: no line gives a pair that fits, widening or not."""
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.06)
+    r = plan(ball, tips["flat"], tips["flat"], PlannerParams(iterations=5, levels=1), rng=0)
+    assert not r.feasible and r.levels[0]["feasible_lines"] == 0
+    assert r.widened == 2 and "no contact pair passed the feasibility tests" in r.note
 
 
 def test_the_paper_mode_misses_the_bowl(tips):

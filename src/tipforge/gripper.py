@@ -32,7 +32,17 @@ cell's circumradius (no triangle crosses the cell) or the cell is split, down to
 surface and no mesh vertex inside it means no triangle inside it, and a box that reaches outside
 the bounding sphere without crossing the surface is outside the solid. So a rejected grasp has
 the object within ``tolerance`` - ``CELL_MIN`` of a body, and an accepted one has nothing of the
-object inside any body beyond ``tolerance``. The check needs no watertight mesh: on a scan with
+object inside any body beyond ``tolerance``. Whether a cell lies inside the solid is asked only
+of cells that no triangle crosses (the whole cell is then on one side, and its centre at least
+its circumradius from the surface, where a ray's parity is well defined).
+
+One verdict: the clearance (:func:`boxes_free` with ``clearance_of``) refines further only
+cells already settled as free of triangles, and asks nothing more of them, so a search that
+certifies verdicts alone and a final check that also resolves the clearance accept exactly the
+same grasps (tests/test_gripper.py holds it on random grasps). Before the cells, a grasp whose
+body holds a point of the object's surface (a vertex, a face centroid, a sample), strictly
+inside the shrunk box, is rejected at once: such a point is a collision by the definition above,
+so this filter only saves work on grasps that collide deeply (a palm inside the object). The check needs no watertight mesh: on a scan with
 holes it certifies that no triangle is inside a body (a finger may pass through a hole of the
 scan, as it would through a hole of the real object).
 """
@@ -270,7 +280,8 @@ class ObjectDistance:
     """An object prepared for the collision check: its triangles for distance queries, one
     vertex per connected component of the mesh, and its bounding box and sphere."""
 
-    def __init__(self, rays: RayScene, watertight: bool) -> None:
+    def __init__(self, rays: RayScene, watertight: bool,
+                 probes: FloatArray | None = None) -> None:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
@@ -292,6 +303,11 @@ class ObjectDistance:
         self.watertight = bool(watertight)
         self.centre = rays.centre
         self.radius = rays.radius
+        #: points on the surface (its vertices and face centroids, and any ``probes`` given):
+        #: one strictly inside a shrunk body is a collision, found without the cells
+        tri = rays.vertices[faces]
+        extra = [] if probes is None else [np.asarray(probes, dtype=np.float64).reshape(-1, 3)]
+        self.probes = np.concatenate([rays.vertices[used], tri.mean(axis=1), *extra])
 
     def box_distance(self, points: FloatArray) -> FloatArray:
         """(n,) float: distance from points to the object's axis-aligned bounding box (a lower
@@ -331,6 +347,34 @@ def _face_cells(halves: FloatArray, cell: float
             np.concatenate(hv_l))
 
 
+#: A probe point must lie this far inside a shrunk box, in every axis, to count as inside it
+#: (far above the rounding of the transform into the box's frame, ~1e-17 m at object scale).
+PROBE_MARGIN = 1e-9
+#: Entries (probe points × box axes) per block of the inside-a-box test.
+PROBE_BLOCK = 2_000_000
+
+
+def probes_inside(obj: ObjectDistance, centres: FloatArray, rotations: FloatArray,
+                  shrunk: FloatArray) -> np.ndarray:
+    """(k,) bool: some probe point of the object lies strictly inside each box (centres (k, 3),
+    rotations (k, 3, 3), half extents (k, 3)): each such box certainly collides."""
+    k = len(centres)
+    hit = np.zeros(k, dtype=bool)
+    if not k or not len(obj.probes):
+        return hit
+    axes = rotations.transpose(0, 2, 1).reshape(3 * k, 3)        # every box's axes, stacked
+    offset = np.einsum("kc,kjc->kj", centres, rotations.transpose(0, 2, 1)).reshape(-1)
+    limit = (shrunk - PROBE_MARGIN).reshape(-1)
+    step = max(1, PROBE_BLOCK // max(1, 3 * k))
+    for start in range(0, len(obj.probes), step):
+        local = obj.probes[start:start + step] @ axes.T - offset  # (p, 3k): coordinates per box
+        within = np.abs(local) < limit
+        hit |= (within[:, 0::3] & within[:, 1::3] & within[:, 2::3]).any(axis=0)
+        if hit.all():
+            break
+    return hit
+
+
 def boxes_free(obj: ObjectDistance, centres: FloatArray, rotations: FloatArray,
                halves: FloatArray, tolerance: float, clearance_of: bool = True
                ) -> tuple[np.ndarray, FloatArray]:
@@ -363,6 +407,7 @@ def boxes_free(obj: ObjectDistance, centres: FloatArray, rotations: FloatArray,
     # its representative vertex is
     local = np.matmul(obj.representatives[None, :, :] - centres[:, None, :], rotations)
     free &= ~np.any(np.all(np.abs(local) < shrunk[:, None, :], axis=2), axis=1)
+    free &= ~probes_inside(obj, centres, rotations, shrunk)
     owner, local_c, local_u, local_v = _face_cells(shrunk, CELL_START)
     keep = free[owner]
     owner, local_c, local_u, local_v = owner[keep], local_c[keep], local_u[keep], local_v[keep]
@@ -370,28 +415,32 @@ def boxes_free(obj: ObjectDistance, centres: FloatArray, rotations: FloatArray,
     pts = np.einsum("nkc,nc->nk", rot, local_c) + centres[owner]
     hu = np.einsum("nkc,nc->nk", rot, local_u)
     hv = np.einsum("nkc,nc->nk", rot, local_v)
+    # cells split only to resolve the clearance descend from a cell no triangle crosses: they
+    # are asked nothing that could change the verdict (module doc, "One verdict")
+    settled = np.zeros(len(owner), dtype=bool)
     while len(owner):
         keep = free[owner]
-        owner, pts, hu, hv = owner[keep], pts[keep], hu[keep], hv[keep]
+        owner, pts, hu, hv, settled = (owner[keep], pts[keep], hu[keep], hv[keep],
+                                       settled[keep])
         if not len(owner):
             break
         r = np.sqrt(np.sum(hu * hu, axis=1) + np.sum(hv * hv, axis=1))
         d = obj.box_distance(pts)
-        if obj.watertight and (d < r).any():  # a cell centre inside the solid: a collision
-            near = np.flatnonzero(d < r)
-            inside = obj.rays.inside(pts[near])
-            if inside.any():
-                free[np.unique(owner[near[inside]])] = False
-                keep = free[owner]
-                owner, pts, hu, hv, r, d = (owner[keep], pts[keep], hu[keep], hv[keep],
-                                            r[keep], d[keep])
+        in_box = d < r
         close = (d < 2 * r) | ((d - r < CLEARANCE_HORIZON) & clearance_of)
         if close.any():
             d[close] = obj.rays.distance(pts[close])
+        # a cell no triangle crosses lies wholly on one side of the surface: inside the solid
+        # (by its centre), it is a collision
+        ask = obj.watertight & in_box & (d >= r) & ~settled
+        if ask.any():
+            inside = obj.rays.inside(pts[ask])
+            if inside.any():
+                free[np.unique(owner[np.flatnonzero(ask)[inside]])] = False
         # the nearest approach so far per box (a cell centre's distance bounds it from above);
         # a cell whose lower bound d - r does not exceed it may hold the minimum: refine it
         np.minimum.at(nearest, owner[close], d[close])
-        touching = (d < r) & (r <= CELL_MIN)
+        touching = (d < r) & (r <= CELL_MIN) & ~settled
         if touching.any():
             free[np.unique(owner[touching])] = False
         # within the horizon, refine where the nearest approach may be; farther out a cell's
@@ -401,8 +450,10 @@ def boxes_free(obj: ObjectDistance, centres: FloatArray, rotations: FloatArray,
         leaf = ~split & (d >= r)  # settled: no triangle within it, its bound is final
         np.minimum.at(clearance, owner[leaf], (d - r)[leaf])
         owner, pts, hu, hv = owner[split], pts[split], hu[split], hv[split]
+        settled = settled[split] | (d[split] >= r[split])
         if len(owner):
             owner = np.repeat(owner, 4)
+            settled = np.repeat(settled, 4)
             hu, hv = np.repeat(hu / 2, 4, axis=0), np.repeat(hv / 2, 4, axis=0)
             signs = np.tile([[1, 1], [1, -1], [-1, 1], [-1, -1]], (len(owner) // 4, 1))
             pts = np.repeat(pts, 4, axis=0) + signs[:, :1] * hu + signs[:, 1:] * hv

@@ -77,6 +77,8 @@ from tipforge.rays import RayScene
 from tipforge.sampling import PointCloud, check_mesh, sample_surface
 
 CENTRE_MODES = ("centroid", "spread")
+#: Most widening rounds (PlannerParams.widen): there are two kinds of round.
+MAX_WIDEN = 2
 CROSSINGS = ("outermost", "solid")
 ANTIPODAL = ("epsilon", "friction")
 
@@ -136,6 +138,15 @@ class PlannerParams:
     min_points
         Fewest points per contact area (``defaults.MIN_AREA_POINTS``); sparser candidates are
         skipped.
+    widen
+        Rounds of widening when level 1 finds no grasp the gripper can execute from any centre
+        (a thin wall or a rim reached only through a narrow window of approach directions):
+        round 1 searches the same centres with twice the pointings t (a rim's or a wall's
+        narrow window of approach directions), round 2 adds ``centres`` further medial centres
+        and a grid of lines twice as fine (``2 (iter - 1) + 1`` samples per range: every earlier
+        line and those between). 2 by default; past it the plan is
+        infeasible and says that the budget was spent (``GraspPlan.note``). The paper's mode
+        has none (Algorithm 2 stops after its levels).
     """
 
     iterations: int = 16
@@ -159,6 +170,7 @@ class PlannerParams:
     top_k: int = 5
     distinct_distance: float = 0.010
     min_points: int = MIN_AREA_POINTS
+    widen: int = 2
 
     @classmethod
     def paper(cls, **overrides: Any) -> PlannerParams:
@@ -166,7 +178,7 @@ class PlannerParams:
         eq. 11 and no gripper (Fig 10/11)."""
         values: dict[str, Any] = {"gripper": None, "crossings": "outermost",
                                   "antipodal": "epsilon", "centre_mode": "centroid",
-                                  "centres": 1, "com_weight": 0.0}
+                                  "centres": 1, "com_weight": 0.0, "widen": 0}
         return cls(**{**values, **overrides})
 
     @property
@@ -174,7 +186,7 @@ class PlannerParams:
         """"paper" when every setting is Algorithm 2's (:meth:`paper`), else "realistic"."""
         paper = (self.gripper is None and self.crossings == "outermost"
                  and self.antipodal == "epsilon" and self.centre_mode == "centroid"
-                 and self.com_weight == 0)
+                 and self.com_weight == 0 and self.widen == 0)
         return "paper" if paper else "realistic"
 
     def __post_init__(self) -> None:
@@ -200,6 +212,8 @@ class PlannerParams:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise PlannerError(f"Expected {name} ≥ 1, got {v!r}")
+        if int(self.widen) != self.widen or not 0 <= self.widen <= MAX_WIDEN:
+            raise PlannerError(f"Expected widen in 0..{MAX_WIDEN} rounds, got {self.widen!r}")
         for name in ("centre_radius", "normal_radius", "distinct_distance", "com_weight"):
             if not getattr(self, name) >= 0:
                 raise PlannerError(f"Expected {name} ≥ 0, got {getattr(self, name)!r}")
@@ -267,7 +281,11 @@ class GraspPlan:
     ``centres`` every candidate centre, ``searched_centres`` those whose first level was
     searched in full.
     ``com`` is the object's centre of mass (uniform density; the surface's area centroid where
-    the mesh is not closed).
+    the mesh is not closed). ``widened`` counts the widening rounds the search needed
+    (:attr:`PlannerParams.widen`); ``note`` says how the search ended when that is news: a
+    grasp found only by widening, or why there is none (no contact pair passed the feasibility
+    tests on any line cast, or every candidate collided with the gripper until the widening
+    budget was spent).
     """
 
     feasible: bool
@@ -282,6 +300,8 @@ class GraspPlan:
     method: str
     mode: str
     gripper: str | None
+    widened: int = 0
+    note: str = ""
 
     @property
     def cost(self) -> float:
@@ -498,13 +518,15 @@ def _run_level(scene: _Scene, method: str, centre: Centre, grid: tuple[FloatArra
 
 
 def _grid(params: PlannerParams, star: tuple[float, float, float], level: int,
-          iterations: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The α, β and t samples of a level around the best so far (Algorithm 2 lines 3-5)."""
+          iterations: int, pointings: int | None = None
+          ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The α, β and t samples of a level around the best so far (Algorithm 2 lines 3-5);
+    ``pointings`` t samples (default ``iterations``)."""
     shrink = float(params.kappa) ** level
     a, b, t = star
     return (np.linspace(a - np.pi / (2 * shrink), a + np.pi / (2 * shrink), iterations),
             np.linspace(b - np.pi / (2 * shrink), b + np.pi / (2 * shrink), iterations),
-            pointing_grid(t, np.pi / shrink, iterations))
+            pointing_grid(t, np.pi / shrink, iterations if pointings is None else pointings))
 
 
 @dataclass(frozen=True)
@@ -518,14 +540,17 @@ class _Search:
 
 
 def _search(scene: _Scene, method: str, centres: list[Centre], counts: list[dict[str, int]],
-            found: tuple[Grasp | None, ...] = ()) -> _Search:
+            found: tuple[Grasp | None, ...] = (),
+            first: tuple[int, int] | None = None) -> _Search:
     """Algorithm 2's levels from the given centres: level 1 from each, the later levels from
     the centre whose level 1 found the best objective (with one centre, Algorithm 2 itself).
     With ``found`` (the coarse ranking's grasp from each centre, the centres in rank order),
     level 1 runs from the ``refine_centres`` first centres, and from further ones in rank order
     while no grasp has been found; a centre's level 1 must beat its coarse grasp to replace
-    it."""
+    it. ``first``: level 1's samples per α and β range and of t (default ``iterations``
+    each; widening refines them)."""
     p = scene.params
+    first = (int(p.iterations), int(p.iterations)) if first is None else first
     grasps: list[Grasp] = [g for g in found if g is not None]
     searched: list[FloatArray] = []
     best: Grasp | None = None
@@ -535,8 +560,7 @@ def _search(scene: _Scene, method: str, centres: list[Centre], counts: list[dict
         if i >= (p.refine_centres if found else len(centres)) and best is not None:
             break  # enough centres searched in full, and a grasp found
         incumbent = found[i] if i < len(found) else None
-        result = _run_level(scene, method, centre, _grid(p, (0.0, 0.0, 0.0), 0,
-                                                         int(p.iterations)),
+        result = _run_level(scene, method, centre, _grid(p, (0.0, 0.0, 0.0), 0, *first),
                             np.inf if incumbent is None else incumbent.objective, counts[0])
         grasps.extend(result.grasps)
         searched.append(result.searched)
@@ -586,13 +610,15 @@ def chord_frame(direction: FloatArray, reference: FloatArray) -> FloatArray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def medial_centres(scene: _Scene, count: int, rng: np.random.Generator) -> list[Centre]:
+def medial_centres(scene: _Scene, count: int, rng: np.random.Generator,
+                   chosen: list[Centre] | None = None) -> list[Centre]:
     """``count`` grasp centres spread through the object: its centre of mass (in the search
     frame), then points of its medial structure, each the midpoint of the chord from a surface
     point along its inward normal to the next crossing (inside a wall, in a tube's core), chosen
     by farthest-point sampling so they cover the object's parts rather than cluster. A medial
     centre's lines are swept around its chord (``d(0, 0)``), where the material is antipodal
-    across a wall."""
+    across a wall. With ``chosen`` (centres already searched), ``count`` further centres
+    farthest from them."""
     cloud = scene.cloud
     pick = rng.choice(len(cloud), size=min(MEDIAL_PROPOSALS, len(cloud)), replace=False)
     pts, nrm = cloud.points[pick], cloud.normals[pick]
@@ -603,16 +629,19 @@ def medial_centres(scene: _Scene, count: int, rng: np.random.Generator) -> list[
     # (a rim seen from its top runs down the whole wall)
     ok[ok] &= np.linalg.norm(hit[ok] - pts[ok], axis=1) <= _widest_opening(scene)
     proposals, chords = 0.5 * (pts[ok] + hit[ok]), inward[ok]
-    chosen = [Centre(point=scene.com, frame=scene.frame)]
+    before = list(chosen or [Centre(point=scene.com, frame=scene.frame)])
+    out = [] if chosen else list(before)
     if len(proposals):
-        nearest = np.linalg.norm(proposals - scene.com, axis=1)
-        while len(chosen) < count:
+        nearest = np.min(np.linalg.norm(proposals[:, None, :]
+                                        - np.array([c.point for c in before])[None], axis=2),
+                         axis=1)
+        while len(out) < count:
             j = int(np.argmax(nearest))
             if nearest[j] <= 0:
                 break
-            chosen.append(Centre(point=proposals[j], frame=chord_frame(chords[j], scene.frame)))
+            out.append(Centre(point=proposals[j], frame=chord_frame(chords[j], scene.frame)))
             nearest = np.minimum(nearest, np.linalg.norm(proposals - proposals[j], axis=1))
-    return chosen
+    return out
 
 
 def _widest_opening(scene: _Scene) -> float:
@@ -701,10 +730,9 @@ def _distinct(scene: _Scene, grasps: list[Grasp], k: int, distance: float
                 alive &= ~near[j]
                 if len(chosen) == k:
                     break
-    # the clearance pass refines near the object and can find what the verdict-only pass let
-    # through (cell centres tested for inside-ness there): a returned grasp passes both
-    resolved = _with_clearance(scene, [pool[i] for i in chosen])
-    return tuple(sorted((g for g in resolved if g.collision_free is not False),
+    # the search certified the verdicts; the returned grasps get their clearance resolved (the
+    # same verdict by construction: tipforge.gripper, "One verdict")
+    return tuple(sorted(_with_clearance(scene, [pool[i] for i in chosen]),
                         key=lambda g: g.objective))
 
 
@@ -759,8 +787,44 @@ def _centres_searched(scene: _Scene, method: str, centres: ArrayLike | None,
         candidates = [Centre(point=c, frame=scene.frame) for c in points]
         return candidates, [_search(scene, method, [c], counts) for c in candidates]
     candidates = medial_centres(scene, int(params.centres), gen)
-    searched_centres, coarse = _ranked_centres(scene, method, candidates)
-    return candidates, [_search(scene, method, searched_centres, counts, coarse)]
+    ranked, coarse = _ranked_centres(scene, method, candidates)
+    found = [_search(scene, method, ranked, counts, coarse)]
+    for round_ in range(1, int(params.widen) + 1):
+        if found[-1].best is not None:
+            break
+        if round_ >= 2:  # further centres, farthest from those searched, after the ranked ones
+            more = medial_centres(scene, int(params.centres), gen, candidates)
+            candidates, ranked = candidates + more, ranked + more
+        # in rank order, stopping as level 1 does once a grasp is found
+        found.append(_search(scene, method, ranked, counts, (None,) * len(ranked),
+                             first=widened_grid(int(params.iterations), round_)))
+    return candidates, found
+
+
+def widened_grid(iterations: int, round_: int) -> tuple[int, int]:
+    """Level 1's samples per α, β range and of t in widening round ``round_``
+    (``PlannerParams.widen``): round 1 twice the pointings (the approach directions, where a
+    narrow window of a rim or a wall lies), round 2 also every line and one between each two."""
+    lines = iterations if round_ < 2 else 2 * (iterations - 1) + 1
+    return lines, 2 * iterations
+
+
+def search_note(params: PlannerParams, best: Grasp | None, rounds: int,
+                counts: list[dict[str, int]], centres: int) -> str:
+    """How the search ended, when that is news (:attr:`GraspPlan.note`): ``rounds`` of
+    widening were needed to find ``best``, or none was found."""
+    if best is not None:
+        return "" if rounds == 0 else (f"found after widening the search ({rounds} of "
+                                       f"{params.widen} rounds)")
+    lines, pairs = counts[0]["lines"], counts[0]["feasible_lines"]
+    if pairs == 0:
+        return (f"no contact pair passed the feasibility tests (opening, antipodality) on "
+                f"any of {lines} lines from {centres} centres")
+    if params.gripper is None:
+        return f"no candidate with enough points among {counts[0]['evaluated']}"
+    spent = f"after {rounds} widening rounds" if rounds else "with no widening (widen = 0)"
+    return (f"no grasp the gripper can execute: {counts[0]['rejected']} candidates from "
+            f"{centres} centres collide with it ({spent})")
 
 
 def _merged(found: list[_Search], levels: int
@@ -781,14 +845,11 @@ def _merged(found: list[_Search], levels: int
 
 def _final_best(scene: _Scene, best: Grasp | None, top: tuple[Grasp, ...]) -> Grasp | None:
     """The best grasp as returned: the top list's copy of it (its clearance resolved), or it
-    resolved now; one the clearance pass rejects gives way to the best of the top list."""
+    with its clearance resolved now."""
     if best is None:
         return None
     same = [g for g in top if _key(g) == _key(best)]
-    if same:
-        return same[0]
-    checked = _with_clearance(scene, [best])[0]
-    return checked if checked.collision_free is not False else (top[0] if top else None)
+    return same[0] if same else _with_clearance(scene, [best])[0]
 
 
 def plan(
@@ -833,6 +894,8 @@ def plan(
     best, everything, searched = _merged(found, params.levels)
     top = _distinct(scene, everything, params.top_k, params.distinct_distance)
     best = _final_best(scene, best, top)
+    widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
+    note = search_note(params, best, widened, counts, len(candidates))
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),
@@ -841,4 +904,5 @@ def plan(
                                                ).reshape(-1, 3),
                      com=scene.com,
                      seconds=time.perf_counter() - t0, method=method, mode=params.mode,
-                     gripper=None if params.gripper is None else params.gripper.name)
+                     gripper=None if params.gripper is None else params.gripper.name,
+                     widened=widened, note=note)

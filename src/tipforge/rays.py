@@ -43,6 +43,10 @@ class LineHits:
     face2: np.ndarray
 
 
+#: Rays per inside test (an odd count: open3d's majority vote of ray parities).
+INSIDE_RAYS = 3
+
+
 class RayScene:
     """A mesh prepared for ray casting (build once per object)."""
 
@@ -106,10 +110,13 @@ class RayScene:
         return np.asarray(ans.numpy(), dtype=np.float64)
 
     def inside(self, points: ArrayLike) -> np.ndarray:
-        """(n,) bool: which points are inside the solid, by the parity of a ray's crossings
-        (Embree; meaningful for watertight meshes only)."""
+        """(n,) bool: which points are inside the solid, by the parity of the crossings of
+        ``INSIDE_RAYS`` rays in different directions, the majority deciding (Embree; meaningful
+        for watertight meshes only): one ray that meets an edge or a vertex exactly counts a
+        crossing twice or not at all, three rarely do so together."""
         p = check_points(points, "query points")
-        ans = self._scene.compute_occupancy(self._o3d.core.Tensor(p.astype(np.float32)))
+        ans = self._scene.compute_occupancy(self._o3d.core.Tensor(p.astype(np.float32)),
+                                            nsamples=INSIDE_RAYS)
         return np.asarray(ans.numpy() > 0.5)
 
     def crossings(self, centres: ArrayLike, directions: ArrayLike) -> LineCrossings:

@@ -526,7 +526,8 @@ def plan_row(obj: str, pair: str, tip_a: str, tip_b: str, plan: Any, seed: int,
     levels = [] if plan is None else list(plan.levels)
     row: dict[str, Any] = {
         "object": obj, "pair": pair, "tip_a": tip_a, "tip_b": tip_b,
-        "status": status or ("ok" if best is not None else "infeasible"), "message": message,
+        "status": status or ("ok" if best is not None else "infeasible"),
+        "message": message or ("" if plan is None else plan.note),
         "feasible": best is not None,
         "mode": mode if plan is None else plan.mode,
         "gripper": gripper if plan is None else plan.gripper,
