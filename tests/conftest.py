@@ -21,6 +21,50 @@ os.environ.setdefault("DO_NOT_TRACK", "1")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
 
 
+#: Fixtures whose tests share one Prefect server and database: with two workers (`make test`
+#: runs pytest-xdist's ``--dist loadgroup``) they all run on the same one.
+PREFECT_FIXTURES = frozenset({"prefect_api", "pipeline_run"})
+#: The suite's budget on this 2-core machine (issue-free rule of the suite: `make test` from a
+#: fresh clone under 15 minutes, install included); tests that take longer than SLOW_TEST_S
+#: belong to the "slow" mark, so `make quick` stays quick.
+SUITE_BUDGET_S = 15 * 60
+SLOW_TEST_S = 10.0
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    import time
+
+    session.config._tipforge_started = time.monotonic()  # type: ignore[attr-defined]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Tests of the Prefect server share a worker (``xdist_group("prefect")``)."""
+    for item in items:
+        if PREFECT_FIXTURES & set(getattr(item, "fixturenames", ())) or (
+                item.get_closest_marker("prefect") is not None):
+            item.add_marker(pytest.mark.xdist_group("prefect"))
+
+
+def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
+    """The suite's rule, said at its end: the run against its budget, and any test not marked
+    slow that took longer than SLOW_TEST_S (mark it, or make it quicker)."""
+    import time
+
+    stats = terminalreporter.stats
+    reports = [r for key in ("passed", "failed") for r in stats.get(key, [])
+               if getattr(r, "when", "") == "call"]
+    unmarked = sorted((r for r in reports if r.duration > SLOW_TEST_S
+                       and "slow" not in r.keywords), key=lambda r: -r.duration)
+    start = getattr(config, "_tipforge_started", None)
+    if start is not None:
+        elapsed = time.monotonic() - start
+        terminalreporter.write_line(f"suite: {elapsed:.0f} s of its {SUITE_BUDGET_S} s budget "
+                                    f"(make test, install included)")
+    for r in unmarked:
+        terminalreporter.write_line(f"suite: {r.nodeid} took {r.duration:.0f} s and is not "
+                                    f"marked slow")
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -133,6 +133,7 @@ def test_a_bug_shows_its_traceback_and_bad_input_does_not(prefect_api, monkeypat
 
 
 @pytest.mark.slow
+@pytest.mark.prefect
 def test_the_package_installs_and_runs_from_anywhere(tmp_path):
     """``pip install .`` (not editable): the wheel holds the shipped catalogs, and the installed
     command finds them from another directory."""
