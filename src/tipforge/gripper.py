@@ -40,11 +40,13 @@ One verdict: the clearance (:func:`boxes_free` with ``clearance_of``) refines fu
 cells already settled as free of triangles, and asks nothing more of them, so a search that
 certifies verdicts alone and a final check that also resolves the clearance accept exactly the
 same grasps (tests/test_gripper.py holds it on random grasps). Before the cells, a grasp whose
-body holds a point of the object's surface (a vertex, a face centroid, a sample), strictly
-inside the shrunk box, is rejected at once: such a point is a collision by the definition above,
-so this filter only saves work on grasps that collide deeply (a palm inside the object). The check needs no watertight mesh: on a scan with
-holes it certifies that no triangle is inside a body (a finger may pass through a hole of the
-scan, as it would through a hole of the real object).
+body holds a point of the object's surface (a vertex or a face centroid) strictly inside the
+shrunk box is rejected at once: such a point is a collision by the definition above, so this
+filter only saves work (a palm through the object is found without refining any cell).
+
+The check needs no watertight mesh: on a scan with holes it certifies that no triangle is inside
+a body (a finger may pass through a hole of the scan, as it would through a hole of the real
+object).
 """
 
 from __future__ import annotations
