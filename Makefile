@@ -19,7 +19,7 @@ export DO_NOT_TRACK := 1
 # A fresh ephemeral server needs 24-33 s to create its database here; the default is 20 s.
 export PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS ?= 120
 
-# Two pytest workers: one core each (the tests of the Prefect server share one, tests/conftest.py)
+# Two pytest workers, one core each (each with Prefect homes of its own, tests/conftest.py)
 TEST_WORKERS ?= 2
 
 .PHONY: run test quick lint typecheck bench server lock test-latest clean
@@ -46,7 +46,7 @@ test: $(VENV)/.installed-test
 	@scripts/system-deps.sh test
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadgroup
+	$(BIN)/pytest -n $(TEST_WORKERS) --dist load
 
 # The developer's inner loop: the unit tests, no Prefect server, no external tools.
 quick: $(VENV)/.installed-test
@@ -66,7 +66,7 @@ test-latest: | $(UV)
 	VIRTUAL_ENV=$(CURDIR)/.venv-latest $(UV) pip install --quiet -e '.[test]'
 	$(UV) pip freeze --python .venv-latest | grep -iE \
 		'^(numpy|scipy|trimesh|manifold3d|open3d-cpu|pandas|pyarrow|prefect|mujoco|coacd)==' || true
-	.venv-latest/bin/pytest -n $(TEST_WORKERS) --dist loadgroup
+	.venv-latest/bin/pytest -n $(TEST_WORKERS) --dist load
 
 # A Prefect server for scheduled runs (`tipforge serve`), bound to this machine only; its UI is
 # at http://127.0.0.1:4200. In another shell: export PREFECT_API_URL=http://127.0.0.1:4200/api
@@ -84,5 +84,5 @@ bench: $(VENV)/.installed-test
 	for b in bench/*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) .venv-latest $(TOOLS) .prefect .prefect-test .prefect-test-ephemeral runs \
+	rm -rf $(VENV) .venv-latest $(TOOLS) .prefect .prefect-test* runs \
 		.pytest_cache .mypy_cache .ruff_cache

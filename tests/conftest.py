@@ -21,9 +21,6 @@ os.environ.setdefault("DO_NOT_TRACK", "1")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
 
 
-#: Fixtures whose tests share one Prefect server and database: with two workers (`make test`
-#: runs pytest-xdist's ``--dist loadgroup``) they all run on the same one.
-PREFECT_FIXTURES = frozenset({"prefect_api", "pipeline_run"})
 #: The suite's budget on this 2-core machine (issue-free rule of the suite: `make test` from a
 #: fresh clone under 15 minutes, install included); tests that take longer than SLOW_TEST_S
 #: belong to the "slow" mark, so `make quick` stays quick.
@@ -35,14 +32,6 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     import time
 
     session.config._tipforge_started = time.monotonic()  # type: ignore[attr-defined]
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Tests of the Prefect server share a worker (``xdist_group("prefect")``)."""
-    for item in items:
-        if PREFECT_FIXTURES & set(getattr(item, "fixturenames", ())) or (
-                item.get_closest_marker("prefect") is not None):
-            item.add_marker(pytest.mark.xdist_group("prefect"))
 
 
 def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
@@ -107,9 +96,14 @@ def wait_http(url: str, timeout: float, proc: Any = None) -> None:
     raise TimeoutError(f"{url} did not answer within {timeout} s")
 
 
+#: A pytest-xdist worker's name ("gw0", ...), or "" without workers: each worker has Prefect
+#: homes of its own (two servers migrating one SQLite database would clash).
+WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
 #: The test suite's own Prefect home: migrated on the first run (about 30 s on a fresh
 #: machine), then reused; apart from the project's .prefect so `make run` never shares it.
-TEST_PREFECT_HOME = ROOT / ".prefect-test"
+TEST_PREFECT_HOME = ROOT / f".prefect-test{'-' + WORKER if WORKER else ''}"
+#: The home of commands the tests run with Prefect's ephemeral API.
+EPHEMERAL_PREFECT_HOME = ROOT / f".prefect-test-ephemeral{'-' + WORKER if WORKER else ''}"
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from tests.conftest import ROOT
+from tests.conftest import EPHEMERAL_PREFECT_HOME, ROOT
 from tipforge import provenance
 from tipforge.cli import app
 
@@ -133,7 +133,6 @@ def test_a_bug_shows_its_traceback_and_bad_input_does_not(prefect_api, monkeypat
 
 
 @pytest.mark.slow
-@pytest.mark.prefect
 def test_the_package_installs_and_runs_from_anywhere(tmp_path):
     """``pip install .`` (not editable): the wheel holds the shipped catalogs, and the installed
     command finds them from another directory."""
@@ -151,7 +150,7 @@ def test_the_package_installs_and_runs_from_anywhere(tmp_path):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     env = {**os.environ, "PYTHONPATH": str(target), "PREFECT_API_URL": "",
-           "PREFECT_HOME": str(ROOT / ".prefect-test-ephemeral")}
+           "PREFECT_HOME": str(EPHEMERAL_PREFECT_HOME)}
     shutil.copy(ROOT / "catalog" / "benchmark.yaml", elsewhere / "copy.yaml")
     code = ("import sys; from tipforge.cli import main; sys.argv = ['tipforge', *sys.argv[1:]]; "
             "main()")

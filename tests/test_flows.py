@@ -21,7 +21,7 @@ import pytest
 from typer.testing import CliRunner
 
 from reports import summary
-from tests.conftest import ROOT, PipelineRun, free_port
+from tests.conftest import EPHEMERAL_PREFECT_HOME, ROOT, PipelineRun, free_port
 from tipforge import designing, evaluation, runs, store
 from tipforge.cli import app
 from tipforge.errors import TipforgeError
@@ -393,7 +393,7 @@ def test_ephemeral_api_run_is_clean_and_offline(pipeline_run: PipelineRun,
     once, then reused), and a successful run prints progress and the result only: no ERROR
     line, no traceback, not even from the server stopping at exit."""
     env = {k: v for k, v in prefect_api.items() if k != "PREFECT_API_URL"}
-    env["PREFECT_HOME"] = str(ROOT / ".prefect-test-ephemeral")
+    env["PREFECT_HOME"] = str(EPHEMERAL_PREFECT_HOME)
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
     result = subprocess.run([TIPFORGE, "run", "--runs-root", str(tmp_path / "runs"),
@@ -417,7 +417,7 @@ def test_sigkill_of_the_command_leaves_no_server_behind(pipeline_run: PipelineRu
     import psutil
 
     env = {k: v for k, v in prefect_api.items() if k != "PREFECT_API_URL"}
-    env["PREFECT_HOME"] = str(ROOT / ".prefect-test-ephemeral")
+    env["PREFECT_HOME"] = str(EPHEMERAL_PREFECT_HOME)
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
     command = subprocess.Popen([TIPFORGE, "run", "--runs-root", str(tmp_path / "runs"),
