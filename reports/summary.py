@@ -6,6 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tipforge import store
 from tipforge.stability import PAPER_DIRECTIONS
 
@@ -17,12 +19,35 @@ def paper_break_force(stab: Any) -> Any:
     return paper.groupby(["object", "pair"]).break_force.min().unstack()
 
 
+def robustness_verdicts(rob: Any, pair: str, flat: str = "flat-flat") -> dict[str, str]:
+    """Per object, whether ``pair`` is more robust than ``flat`` by the exact McNemar test on
+    their paired per-sample outcomes (holding the load or not, the same perturbations):
+    "better", "worse", "no significant difference" or "tie" (the outcomes agree on every
+    sample). Objects where either pair has no grasp, or a run recorded no samples, are left
+    out."""
+    from tipforge.robustness import mcnemar
+
+    out: dict[str, str] = {}
+    if "forces" not in rob:
+        return out
+    by = rob.set_index(["object", "pair"])
+    for obj in sorted(set(rob.object)):
+        if (obj, pair) not in by.index or (obj, flat) not in by.index:
+            continue
+        a, b = by.loc[(obj, pair)], by.loc[(obj, flat)]
+        fa, fb = a.forces, b.forces
+        if fa is None or fb is None or len(fa) != len(fb) or not len(fa):
+            continue
+        out[obj] = mcnemar(np.asarray(fa) >= a.pull, np.asarray(fb) >= b.pull).verdict
+    return out
+
+
 def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
     """The paper's comparison per designed pair: on how many objects it beats the flat pair in
-    break force (min over the paper's four directions) and in robustness (a strictly higher
-    probability of holding the load under the same perturbations; equal probabilities are
-    ties, counted apart, not decided by another figure). Only objects where both pairs have a
-    grasp count."""
+    break force (min over the paper's four directions) and in robustness, decided by the exact
+    McNemar test at 5 % on the paired per-sample outcomes (:func:`robustness_verdicts`): wins,
+    losses, no significant difference, and ties (identical outcomes) each counted. Only
+    objects where both pairs have a grasp count."""
     stab = store.read_table(run_dir, "stability").to_pandas()
     rob = store.read_table(run_dir, "robustness").to_pandas()
     if stab.empty:
@@ -30,16 +55,17 @@ def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
     force = paper_break_force(stab)
     if "flat-flat" not in force.columns:
         return []
-    success = rob.set_index(["object", "pair"]).success.unstack()
     rows = []
     for pair in [p for p in force.columns if p != "flat-flat"]:
         both = force[[pair, "flat-flat"]].dropna()
-        rb = success[[pair, "flat-flat"]].dropna()
+        verdicts = list(robustness_verdicts(rob, pair).values())
         rows.append({"pair": pair, "objects": len(both),
                      "break_force_wins": int((both[pair] > both["flat-flat"]).sum()),
-                     "robustness_objects": len(rb),
-                     "robustness_wins": int((rb[pair] > rb["flat-flat"]).sum()),
-                     "robustness_ties": int((rb[pair] == rb["flat-flat"]).sum())})
+                     "robustness_objects": len(verdicts),
+                     "robustness_wins": verdicts.count("better"),
+                     "robustness_losses": verdicts.count("worse"),
+                     "robustness_no_difference": verdicts.count("no significant difference"),
+                     "robustness_ties": verdicts.count("tie")})
     return rows
 
 
@@ -49,7 +75,9 @@ def stability_summary(run_dir: Path) -> list[str]:
         return ["stability: no feasible grasp to test"]
     lines = [f"{r['pair']} beats flat-flat: break force on {r['break_force_wins']}/"
              f"{r['objects']} objects, robustness on {r['robustness_wins']}/"
-             f"{r['robustness_objects']} ({r['robustness_ties']} ties)"
+             f"{r['robustness_objects']} (paired McNemar test at 5 %: "
+             f"{r['robustness_losses']} worse, {r['robustness_no_difference']} no significant "
+             f"difference, {r['robustness_ties']} ties)"
              for r in stability_wins(run_dir)]
     lines = lines or ["stability: no designed pair to compare with the flat pair"]
     unheld = not_in_equilibrium(run_dir)

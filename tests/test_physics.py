@@ -30,28 +30,102 @@ def test_flat_pads_on_a_face_resist_two_mu_f_in_both_models():
 def test_without_friction_neither_model_holds_in_plane():
     params = StabilityParams(mu=0.0)
     sim = physics.pull_test(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+X",))
-    assert sim.force["+X"] < 0.1 * 2 * 0.5 * params.grip_force  # the ramp's resolution
-    assert model_pull(BOX, BOX_GRASP, FLAT, FLAT, params).force["+X"] < 1e-6
+    assert sim.force["+X"] < 0.05 * 2 * 0.5 * params.grip_force  # the ramp's resolution
+    assert model_pull(BOX, BOX_GRASP, FLAT, FLAT, params).force["+X"] < 1e-3
 
 
-def test_a_groove_on_a_cylinder_holds_more_along_the_axis_in_both_models():
-    cyl = trimesh.creation.cylinder(radius=0.012, height=0.12, sections=96)
-    grasp = grasp_from_arrays([0.012, 0, 0], [-0.012, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1])
-    v = groove(1.0)  # flanks of slope 1.5 (56°), the 90° edge groove of test_stability
-    sim = {name: physics.pull_test(cyl, grasp, tip, tip, directions=("+Y",)).force["+Y"]
-           for name, tip in (("groove", v), ("flat", FLAT))}
-    model = {name: model_pull(cyl, grasp, tip, tip).force["+Y"]
-             for name, tip in (("groove", v), ("flat", FLAT))}
-    assert sim["groove"] > 1.2 * sim["flat"]
-    assert model["groove"] > 1.2 * model["flat"]
+def test_flat_pads_hold_two_f_along_the_closing_axis_in_both_models():
+    """The stiffly coupled, force-controlled fingers: pulled along ±Z^F the far pad unloads at
+    F - P/2, so both models hold 2F (the soft default coupling gave way at about 2 N)."""
+    params = StabilityParams()
+    sim = physics.pull_test(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+Z", "-Z"))
+    model = model_pull(BOX, BOX_GRASP, FLAT, FLAT, params)
+    for d in ("+Z", "-Z"):
+        assert sim.force[d] == pytest.approx(2 * params.grip_force, rel=0.05)
+        assert model.force[d] == pytest.approx(2 * params.grip_force, rel=0.05)
 
 
-def test_pad_prisms_cover_the_fingertip():
-    parts = physics.pad_parts(groove(1.0), cells=4)
-    assert len(parts) == 16
-    pts = np.concatenate(parts)
-    assert np.allclose(pts[:, 0].min(), -TIP.width / 2) and np.allclose(pts[:, 1].max(),
-                                                                       TIP.length / 2)
+def test_a_grooved_pair_holds_a_cylinder_along_its_axis_in_both_models():
+    """Two troughs on a cylinder pulled along its axis: 2 μ F / sin φ (φ at the tangent lines,
+    tests/test_stability.py) within 10 % in both models."""
+    from tests.test_stability import trough_tangent_slope
+
+    cyl = trimesh.creation.cylinder(radius=0.010, height=0.12, sections=192)
+    grasp = grasp_from_arrays([0.010, 0, 0], [-0.010, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1])
+    tip = groove(1.0)
+    params = StabilityParams()
+    closed = 2 * params.mu * params.grip_force * np.sqrt(1 + trough_tangent_slope(tip, 0.01)**2)
+    sim = physics.pull_test(cyl, grasp, tip, tip, params, directions=("+Y",)).force["+Y"]
+    model = model_pull(cyl, grasp, tip, tip, params).force["+Y"]
+    assert sim == pytest.approx(closed, rel=0.10)
+    assert model == pytest.approx(closed, rel=0.10)
+    flat_sim = physics.pull_test(cyl, grasp, FLAT, FLAT, params, directions=("+Y",)).force["+Y"]
+    assert sim > 1.2 * flat_sim
+
+
+def test_a_torque_about_the_grasp_axis_is_held_up_to_two_mu_f_r_bar_in_both_models():
+    """Flat square pads under uniform pressure: 2 μ F r̄, r̄ = a (√2 + ln(1 + √2)) / 6, within
+    15 %; MuJoCo's spheres have no torsional coefficient, its torque is friction at each
+    contact's own distance from the axis."""
+    from tipforge.stability import twist_test
+
+    params = StabilityParams()
+    closed = 2 * params.mu * params.grip_force * TIP.width * (
+        np.sqrt(2) + np.log(1 + np.sqrt(2))) / 6
+    assert physics.twist_test(BOX, BOX_GRASP, FLAT, FLAT, params) == pytest.approx(closed,
+                                                                                   rel=0.15)
+    assert twist_test(BOX, BOX_GRASP, FLAT, FLAT, params) == pytest.approx(closed, rel=0.15)
+
+
+def test_a_curved_pad_on_a_flat_face_holds_what_flat_pads_do_in_both_models():
+    """The discriminating case of the pressure law: a concave cap on a flat face is pressed
+    along the face's normal, so it holds 2 μ F along the face (the earlier model, pressing
+    along the pad's normal, said about 38 N; MuJoCo said 20)."""
+    cap = _cap()
+    params = StabilityParams()
+    sim = physics.pull_test(BOX, BOX_GRASP, cap, cap, params, directions=("+X",)).force["+X"]
+    model = model_pull(BOX, BOX_GRASP, cap, cap, params).force["+X"]
+    for f in (sim, model):
+        assert f == pytest.approx(2 * params.mu * params.grip_force, rel=0.06)
+
+
+def test_an_object_grasped_off_its_centre_of_mass_turns_in_both_models():
+    """A bar grasped 60 mm from its centre of mass and pulled across through it turns in the
+    pads and breaks near 2 μ F r̄ / 60 mm in both models."""
+    bar = trimesh.creation.box(extents=[0.04, 0.2, 0.04])
+    grasp = grasp_from_arrays([0.02, 0.06, 0], [-0.02, 0.06, 0], [1, 0, 0], [-1, 0, 0],
+                              [0, 0, 1])
+    params = StabilityParams()
+    limit = 2 * params.mu * params.grip_force * TIP.width * (
+        np.sqrt(2) + np.log(1 + np.sqrt(2))) / 6 / 0.06
+    sim = physics.pull_test(bar, grasp, FLAT, FLAT, params, directions=("+Y",)).force["+Y"]
+    model = model_pull(bar, grasp, FLAT, FLAT, params)
+    assert model.force["+Y"] == pytest.approx(limit, rel=0.15)
+    assert sim == pytest.approx(limit, rel=0.25)
+    assert model.turn_at_break["+Y"] > np.radians(1.0)
+
+
+def _cap():
+    from tipforge.catalog import load_catalog, shipped_catalog
+    from tipforge.fingertip import design
+    from tipforge.training import catalog_areas
+
+    areas = catalog_areas(load_catalog(shipped_catalog("training")), TIP, 1e6, seed=0)
+    return design([a.area.points for a in areas if a.object == "ball"], TIP)
+
+
+def test_pad_spheres_have_their_tops_on_the_fingertip_surface():
+    """Each sphere's point nearest the object (its top along the surface normal) lies on the
+    Bézier surface, at the model's element centres."""
+    from tipforge.pads import pad_elements
+
+    tip = groove(1.0)
+    radius = 0.003
+    centres = physics.pad_spheres(tip, 10, radius)
+    assert centres.shape == (100, 3)
+    surface = pad_elements(tip.control.tobytes(), tip.control.shape, 10)
+    assert np.allclose(np.linalg.norm(surface - centres, axis=1), radius)
+    assert np.all(surface[:, 2] > centres[:, 2])  # below the surface, inside the pad
     box = physics.object_parts(BOX)
     assert len(box) == 1  # a convex object is its own hull, no decomposition
     ring = trimesh.creation.torus(major_radius=0.03, minor_radius=0.008, major_sections=32,

@@ -65,6 +65,15 @@ SYMMETRY_RTOL = 1e-9
 #: Largest K on the elbow curve: the paper found K = 3 or 4; 8 leaves room past the knee.
 K_MAX = 8
 
+# --- Contact physics ------------------------------------------------------------------------
+#: Friction coefficient μ of the printed rubber-like pads on the objects: 0.5, a conservative
+#: rubber-on-plastic value (printed rubber-like materials on dry plastic or wood measure about
+#: 0.5-1.0). The planner's friction cone, the pull-test model and MuJoCo's check share it.
+MU = 0.5
+#: Grip force per pad (N): 20 N, a moderate hold for a Baxter-class electric parallel gripper
+#: (its fingers hold up to about 35 N), which flat pads turn into 2 μ F = 20 N of friction.
+GRIP_FORCE = 20.0
+
 # --- Stability ------------------------------------------------------------------------------
 #: The paper's dynamometer limit (Fig 12-13): it records 30 N for a grasp it cannot break.
 #: Stored forces are uncapped; the paper's figure is the capped one.

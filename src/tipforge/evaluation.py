@@ -26,8 +26,9 @@ from tipforge.defaults import (
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
 from tipforge.planner import PlannerParams, plan
+from tipforge.robustness import robustness
 from tipforge.shapes import build_mesh
-from tipforge.stability import StabilityParams, pull_test, robustness
+from tipforge.stability import StabilityParams, pull_test
 from tipforge.training import object_seed
 
 
@@ -158,10 +159,12 @@ def score_grasp(mesh: Any, result: Any, tip_a: Design, tip_b: Design, obj: str, 
     perturbations (a paired comparison)."""
     sp = params.stability
     test = pull_test(mesh, result, tip_a, tip_b, sp, rng=seed)
+    turns = test.turn_at_break or {}
     stab = [{"object": obj, "pair": pair, "direction": d, "break_force": f,
              "capped": min(f, DYNAMOMETER_LIMIT), "grip_force": sp.grip_force, "mu": sp.mu,
              "equilibrium": test.equilibrium, "squeeze": test.squeeze,
-             "settled_mm": test.settled * 1e3}
+             "settled_mm": test.settled * 1e3, "settled_deg": float(np.degrees(test.turned)),
+             "turn_deg": float(np.degrees(turns.get(d, 0.0)))}
             for d, f in test.force.items()]
     rseed = int(object_seed(params.seed + 1, obj).integers(2**31))
     r = robustness(mesh, result, tip_a, tip_b, sp, samples=params.robustness_samples,
@@ -172,7 +175,8 @@ def score_grasp(mesh: Any, result: Any, tip_a: Design, tip_b: Design, obj: str, 
             "p5_force": r.p5_force, "pull": r.pull,
             "residual_rms_mm": (rms_mm(float(np.nanmean(r.residuals)), fingers=2)
                                 if np.any(np.isfinite(r.residuals)) else None),
-            "samples": r.samples, "seed": rseed}]
+            "samples": r.samples, "seed": rseed,
+            "forces": [float(f) for f in r.forces]}]
     return stab, rob
 
 

@@ -108,3 +108,17 @@ def random_rotation(rng: np.random.Generator | int | None = None) -> FloatArray:
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def rotation_vectors(vectors: ArrayLike) -> FloatArray:
+    """Rotations (n, 3, 3) of rotation vectors (n, 3) (axis times angle, radians; Rodrigues'
+    formula, exact at zero)."""
+    v = np.asarray(vectors, dtype=np.float64).reshape(-1, 3)
+    angle = np.linalg.norm(v, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        axis = np.where(angle[:, None] > 0, v / angle[:, None], 0.0)
+    k = np.zeros((len(v), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = axis[:, 2], -axis[:, 1], axis[:, 0]
+    s, c = np.sin(angle)[:, None, None], (1.0 - np.cos(angle))[:, None, None]
+    return np.eye(3)[None] + s * k + c * np.matmul(k, k)

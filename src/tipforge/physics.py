@@ -1,30 +1,38 @@
 """An independent check of the pull test (tipforge.stability) in a physics engine, MuJoCo.
 
 The same grasp is simulated: the object free in space (no gravity, as in the model's pull), the
-two printed fingertips at their contacts, each on a slide along its own Z^F, both pushed by the
-grip force F and coupled to advance by the same amount (the model's force-controlled symmetric
-parallel gripper), Coulomb friction μ. The object first settles under the grip; then a force
-along the pull direction, through its centre of mass, ramps up at ``ramp`` N/s, and the break
-force is the applied force when the object has moved ``slip`` from where it settled (slip onset:
-soft contacts in MuJoCo creep slowly even far inside the friction cone, MuJoCo issue #3328, so a
-break is judged by slip onset, not by "held forever"). A grasp whose object does not come to
-rest within the model's settling reach (``tipforge.stability.SETTLE_REACH``) before any force is
-applied is not in equilibrium: 0 N, as in the model.
+two printed fingertips at their contacts, each finger on a slide along its own Z^F, both pushed
+by the grip force F, and coupled to advance by the same amount (the model's force-controlled
+symmetric parallel gripper) by a stiff joint equality: MuJoCo's equalities are soft
+constraints, and at its defaults (time constant 20 ms, impedance 0.9-0.95) the coupling gave way
+by about 14 mm per 20 N, so the object left along ±Z^F at about 2 N on every plan; at
+``coupling_solref`` (twice the time step, critically damped) and impedance 0.99 it gives way by
+tens of micrometres, and pulled along ±Z^F the flat pads hold 2F as the gripper model says.
 
-Geometry. MuJoCo collides meshes by their convex hulls, so both sides are decomposed:
+The object first settles under the grip (ramped on); then a force along the pull direction,
+through its centre of mass, ramps up at ``ramp`` N/s, and the break force is the applied force
+at slip onset: the centre of mass speeds off (``slip_speed``) or has moved ``slip`` from where it
+settled (the model's ``StabilityParams.max_displacement``). A grasp whose object does not come to
+rest within the model's settling reach (``tipforge.equilibrium.SETTLE_REACH``) before any force
+is applied is not in equilibrium: 0 N, as in the model. :func:`twist_test` ramps a pure torque
+about the grasp axis instead.
 
-- the object by CoACD (Wei et al., SIGGRAPH 2022; the ``coacd`` package) at a concavity
-  threshold of ``coacd_threshold``, or as its own hull when it is convex;
-- each fingertip analytically, as ``cells × cells`` prisms under its Bézier surface (each the
-  hull of a surface cell and its footprint on the base): exact up to the cells' chord error
-  (0.1-0.6 mm at 8 × 8 on the training designs), where a general decomposition of a thin
-  concave pad would flatten the very grooves the check is about.
+Geometry. MuJoCo collides convex shapes, so:
 
-Contacts: ``condim`` 4 (sliding and torsional friction, a usual choice for soft fingertips),
-elliptic friction cones with a large ``impratio`` and a few ``noslip_iterations``
-(MuJoCo's advice for grasping), torsional friction over a patch of about the pad's width.
-Softness: ``solref`` (time constant, damping ratio) chosen so that flat pads pressed on a face
-with the grip force sink about as deep as the model's Winkler layer does (about 0.15 mm).
+- the object is decomposed by CoACD (Wei et al., SIGGRAPH 2022; the ``coacd`` package) at a
+  concavity threshold of ``coacd_threshold``, or is its own hull when it is convex;
+- each fingertip is ``elements × elements`` small spheres whose tops lie on its Bézier surface
+  (each centred ``sphere_radius`` below its surface point along the surface's normal): every
+  sphere is one contact, so a pad's pressure and friction are distributed over it as the
+  model's elements are, and a torque is resisted by friction at each contact's own distance
+  from the axis (``condim`` 3: no torsional or rolling coefficient, nothing calibrated to a
+  torque). The spheres' envelope follows the surface to within its scallops (0.17 mm at the
+  default 10 × 10 spheres of 3 mm radius).
+
+Contacts: elliptic friction cones with a large ``impratio`` (MuJoCo's advice for grasping).
+Softness: ``solref`` (time constant, damping ratio) sinks flat pads pressed on a face with the
+grip force about as deep as the model's Winkler layer (about 0.15 mm): a calibration of the
+pads' compliance against the model's sink, never of a force.
 
 MuJoCo and CoACD are optional: ``pip install tipforge[physics]`` (``make test`` installs them).
 """
@@ -39,11 +47,11 @@ import trimesh
 
 from tipforge import bezier
 from tipforge.checks import FloatArray
+from tipforge.equilibrium import SETTLE_REACH
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
 from tipforge.frames import contact_frame
-from tipforge.printing import BaseSpec
-from tipforge.stability import DIRECTIONS, SETTLE_REACH, StabilityParams, as_grasp
+from tipforge.stability import DIRECTIONS, StabilityParams, as_grasp
 
 #: Where the fingers start, behind their contacts along Z^F (m): they close onto the object.
 BACKOFF = 0.0002
@@ -59,45 +67,52 @@ class PhysicsParams:
 
     timestep: 1 ms (stable for the soft contacts below at these masses).
     settle: 0.2 s of grip before the pull (the object comes to rest in well under 0.1 s).
-    ramp: 100 N/s of pull (slow against the contacts' dynamics: the flat-pad anchor reads
-        2μF within 2 %).
+    ramp: 50 N/s of pull (slow against the contacts' dynamics: the anchors read their closed
+        forms within 2-3 %; at 100 N/s a groove's read 5 % high, the object's inertia carrying
+        the pull past slip onset before its speed shows it).
     max_force: 100 N, past every break force of the model on the shipped benchmark.
-    slip: 2 mm of displacement from the settled pose is a break (a tenth of the pad).
-    slip_speed: 10 mm/s is slip onset (creep under a held load is far slower; at the ramp an
-        object of 60 g that starts to slide passes it within 3 ms, 0.3 N of ramp).
-    cells: pad prisms per side (8 × 8 = 64 per fingertip): a prism's hull fills the dips of its
-        surface cell, 0.1-0.6 mm on the training designs at 8 (0.3-2.1 mm at 4); 0.1-3 s per
-        pull direction on the shipped benchmark here (5 s on a 50 mm box face, where every
-        prism of both pads touches).
-    condim, impratio, noslip_iterations: condim 4 (sliding and torsional friction; 6 adds
-        rolling at five times the cost), elliptic cones with impratio 10 and 2 noslip
-        iterations (MuJoCo's grasping advice, module doc).
-    torsional, rolling: friction coefficients as lengths (m): 5 mm and 0.1 mm.
-    solref, solimp: contact softness: a time constant of 0.038 s sinks flat pads (64 prisms
-        each) on a face about 0.15 mm at 20 N, as deep as the model's Winkler layer
+    slip: the model's ``StabilityParams.max_displacement`` (2 mm, a tenth of the pad): moved
+        that far from the settled pose, the grasp has given way.
+    slip_speed: 5 mm/s is slip onset (creep under a held load is far slower; at the ramp an
+        object of 60 g that starts to slide passes it within 3 ms, 0.15 N of ramp).
+    elements, sphere_radius: 10 × 10 spheres of 3 mm per pad, 2 mm apart (the scallops between
+        them are 0.17 mm deep; the torque anchor's discrete mean radius is within 0.6 % of the
+        continuum's; 16 × 16 cost five times as much per step for nothing the anchors see).
+    impratio, noslip_iterations: elliptic cones with impratio 10 (MuJoCo's grasping advice);
+        no noslip iterations (the anchors read the same with 2, at five times the cost).
+    solref, solimp: contact softness: a time constant of ``solref[0]`` sinks flat pads of 100
+        spheres on a face about 0.15 mm at 20 N, as deep as the model's Winkler layer
         (tests/test_physics.py measures it).
+    coupling_solref, coupling_solimp: the fingers' equality: a time constant of twice the time
+        step (MuJoCo's stiffest stable one), critically damped, impedance 0.99-0.999.
+    twist_ramp, twist_slip, twist_speed: the torque test's ramp, 0.25 N·m/s, and its slip:
+        turned 5° from rest, or turning faster than 0.1 rad/s (a small object's inertia carries
+        a faster ramp 15 % past the friction's limit before its spin shows it).
     density: 500 kg/m³ for the object (only inertia: there is no gravity).
     finger_mass: 0.05 kg per finger.
     coacd_threshold: CoACD's concavity threshold (its default, 0.05).
-    memory: MuJoCo's arena (many pad prisms against many object parts make many contacts).
+    memory: MuJoCo's arena (many pad spheres against many object parts make many contacts).
     rotation: the object may turn (a free joint); False holds it to translations (three
-        slides), as the quasi-static model does: the difference shows what torques do.
+        slides): the difference shows what torques do.
     """
 
     timestep: float = 0.001
     settle: float = 0.2
-    ramp: float = 100.0
+    ramp: float = 50.0
     max_force: float = 100.0
-    slip: float = 0.002
-    slip_speed: float = 0.01
-    cells: int = 8
-    condim: int = 4
+    slip: float = StabilityParams.max_displacement
+    slip_speed: float = 0.005
+    elements: int = 10
+    sphere_radius: float = 0.003
     impratio: float = 10.0
-    noslip_iterations: int = 2
-    torsional: float = 0.005
-    rolling: float = 0.0001
-    solref: tuple[float, float] = (0.038, 1.0)
+    noslip_iterations: int = 0
+    solref: tuple[float, float] = (0.033, 1.0)
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.0005)
+    coupling_solref: tuple[float, float] = (0.002, 1.0)
+    coupling_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
+    twist_ramp: float = 0.25
+    twist_slip: float = float(np.radians(5.0))
+    twist_speed: float = 0.1
     density: float = 500.0
     finger_mass: float = 0.05
     coacd_threshold: float = 0.05
@@ -131,22 +146,24 @@ def object_parts(mesh: trimesh.Trimesh, threshold: float = 0.05) -> list[FloatAr
     return [np.asarray(v, dtype=np.float64) for v, _ in parts]
 
 
-def pad_parts(design: Design, base: BaseSpec | None = None, cells: int = 8) -> list[FloatArray]:
-    """A fingertip as ``cells²`` convex prisms in its contact frame (module doc): each the
-    surface cell's corners and mid-point over the same points on the base's bottom."""
-    base = base or BaseSpec()
-    r = 2 * int(cells) + 1
-    u, v = bezier.grid_parameters((r, r))
-    top = bezier.evaluate(design.control, u, v).reshape(r, r, 3)
-    bottom_z = float(top[:, :, 2].min()) - base.pad_thickness - base.base_thickness
-    parts = []
-    for i in range(0, r - 1, 2):
-        for j in range(0, r - 1, 2):
-            cell = top[i:i + 3, j:j + 3].reshape(-1, 3)
-            floor = cell.copy()
-            floor[:, 2] = bottom_z
-            parts.append(np.concatenate([cell, floor]))
-    return parts
+def pad_spheres(design: Design, elements: int = 16, radius: float = 0.002) -> FloatArray:
+    """(n², 3) centres, in the fingertip's contact frame, of ``elements²`` spheres of ``radius``
+    whose tops lie on its Bézier surface at the model's element centres: each centred
+    ``radius`` below its surface point along the surface's normal (into the pad)."""
+    c = design.control
+    n = int(elements)
+    u = (np.arange(n) + 0.5) / n
+    grid_u, grid_v = np.meshgrid(u, u, indexing="ij")
+    uu, vv = grid_u.reshape(-1), grid_v.reshape(-1)
+    xyz = bezier.evaluate(c, uu, vv)
+    bu, dbu, _ = bezier.bernstein_derivatives(c.shape[0] - 1, uu)
+    bv, dbv, _ = bezier.bernstein_derivatives(c.shape[1] - 1, vv)
+    z = c[:, :, 2]
+    dz_dy = np.einsum("pi,pj,ij->p", dbu, bv, z) / design.tip.length
+    dz_dx = np.einsum("pi,pj,ij->p", bu, dbv, z) / design.tip.width
+    normal = np.column_stack([-dz_dx, -dz_dy, np.ones_like(dz_dx)])  # into the object (+z)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    return np.asarray(xyz - radius * normal)
 
 
 def _quat(frame: FloatArray) -> FloatArray:
@@ -165,43 +182,47 @@ def _mesh_assets(prefix: str, parts: list[FloatArray]) -> str:
     return "".join(out)
 
 
-def scene_xml(obj: list[FloatArray], pads: tuple[list[FloatArray], list[FloatArray]],
+def _vec(v: Any) -> str:
+    return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
+
+
+def scene_xml(obj: list[FloatArray], pads: tuple[FloatArray, FloatArray],
               frames: tuple[FloatArray, FloatArray], centres: tuple[FloatArray, FloatArray],
               mu: float, params: PhysicsParams, backoff: float | None = None) -> str:
-    """The MJCF of the grasp: the object (free), two fingers on slides along their Z^F, each
-    starting ``backoff`` behind its contact, their advances equal (an equality constraint)."""
+    """The MJCF of the grasp: the object (free), two fingers of sphere elements (``pads``, their
+    centres in each contact frame) on slides along their Z^F, each starting ``backoff`` behind
+    its contact, their advances equal (a stiff equality); contacts only between fingers and
+    object."""
     p = params
     backoff = BACKOFF if backoff is None else backoff
-    friction = f'{mu:g} {p.torsional:g} {p.rolling:g}'
-    contact = (f'condim="{p.condim}" friction="{friction}" solref="{p.solref[0]:g} '
-               f'{p.solref[1]:g}" solimp="{" ".join(f"{x:g}" for x in p.solimp)}"')
-    assets = _mesh_assets("o", obj) + _mesh_assets("a", pads[0]) + _mesh_assets("b", pads[1])
+    contact = (f'condim="3" friction="{mu:g} 0 0" solref="{_vec(p.solref)}" '
+               f'solimp="{_vec(p.solimp)}"')
     joints = ("<freejoint/>" if p.rotation else "".join(
         f'<joint name="o{a}" type="slide" axis="{v}"/>'
         for a, v in (("x", "1 0 0"), ("y", "0 1 0"), ("z", "0 0 1"))))
-    geoms_o = "".join(f'<geom type="mesh" mesh="o{k}" density="{p.density:g}" {contact}/>'
-                      for k in range(len(obj)))
+    geoms_o = "".join(f'<geom type="mesh" mesh="o{k}" density="{p.density:g}" contype="2" '
+                      f'conaffinity="1" {contact}/>' for k in range(len(obj)))
     fingers = []
-    for name, prefix, parts, frame, c in (("f1", "a", pads[0], frames[0], centres[0]),
-                                          ("f2", "b", pads[1], frames[1], centres[1])):
-        start = c - backoff * frame[:, 2]
-        q = _quat(frame)
-        each = p.finger_mass / len(parts)
-        geoms = "".join(f'<geom type="mesh" mesh="{prefix}{k}" mass="{each:.6g}" {contact}/>'
-                        for k in range(len(parts)))
-        fingers.append(f'<body name="{name}" pos="{" ".join(f"{x:.9g}" for x in start)}" '
-                       f'quat="{" ".join(f"{x:.9g}" for x in q)}">'
+    for name, spheres, frame, c in (("f1", pads[0], frames[0], centres[0]),
+                                    ("f2", pads[1], frames[1], centres[1])):
+        each = p.finger_mass / len(spheres)
+        geoms = "".join(f'<geom type="sphere" size="{p.sphere_radius:g}" pos="{_vec(q)}" '
+                        f'mass="{each:.6g}" contype="1" conaffinity="2" {contact}/>'
+                        for q in spheres)
+        fingers.append(f'<body name="{name}" pos="{_vec(c - backoff * frame[:, 2])}" '
+                       f'quat="{_vec(_quat(frame))}">'
                        f'<joint name="{name}" type="slide" axis="0 0 1" damping="2"/>'
                        f"{geoms}</body>")
     return (f'<mujoco model="pull"><option timestep="{p.timestep:g}" gravity="0 0 0" '
             f'cone="elliptic" impratio="{p.impratio:g}" '
             f'noslip_iterations="{p.noslip_iterations}"/><size memory="{p.memory}"/>'
-            f"<asset>{assets}</asset><worldbody>"
+            f"<asset>{_mesh_assets('o', obj)}</asset><worldbody>"
             f'<body name="object">{joints}{geoms_o}</body>{"".join(fingers)}'
             "</worldbody>"
-            '<equality><joint joint1="f1" joint2="f2" polycoef="0 1 0 0 0"/></equality>'
-            '<actuator><motor name="m1" joint="f1"/><motor name="m2" joint="f2"/></actuator>'
-            "</mujoco>")
+            f'<equality><joint joint1="f1" joint2="f2" polycoef="0 1 0 0 0" '
+            f'solref="{_vec(p.coupling_solref)}" solimp="{_vec(p.coupling_solimp)}"/>'
+            '</equality><actuator><motor name="m1" joint="f1"/><motor name="m2" joint="f2"/>'
+            "</actuator></mujoco>")
 
 
 def _model(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design, mu: float,
@@ -212,8 +233,8 @@ def _model(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design, mu: 
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
     frames = (contact_frame(g.n1, g.pointing), contact_frame(g.n2, g.pointing))
     obj = parts if parts is not None else object_parts(mesh, params.coacd_threshold)
-    xml = scene_xml(obj, (pad_parts(on1, cells=params.cells), pad_parts(on2, cells=params.cells)),
-                    frames, (g.c1, g.c2), mu, params)
+    spheres = tuple(pad_spheres(t, params.elements, params.sphere_radius) for t in (on1, on2))
+    xml = scene_xml(obj, (spheres[0], spheres[1]), frames, (g.c1, g.c2), mu, params)
     try:
         return mujoco.MjModel.from_xml_string(xml), frames[0]
     except ValueError as exc:  # MuJoCo's compiler: e.g. a degenerate convex part
@@ -237,13 +258,72 @@ def _settled(model: Any, grip: float, params: PhysicsParams) -> tuple[Any, Float
     return data, data.xipos[body].copy(), float(np.linalg.norm(data.xipos[body] - start))
 
 
-def _com_speed(model: Any, data: Any, body: int) -> float:
-    """Speed (m/s) of a body's centre of mass in world axes."""
+def _velocity(model: Any, data: Any, body: int) -> FloatArray:
+    """(6,) angular and linear velocity of a body's centre of mass in world axes."""
     import mujoco
 
-    vel = np.zeros(6)  # (angular, linear) at the centre of mass, in world axes
+    vel = np.zeros(6)
     mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)
-    return float(np.linalg.norm(vel[3:]))
+    return vel
+
+
+@dataclass
+class _Scene:
+    """A grasp's model, settled: the state to restart every pull from."""
+
+    model: Any
+    data: Any
+    body: int
+    rest: FloatArray
+    state: tuple[FloatArray, FloatArray, FloatArray, float]
+    equilibrium: bool
+    sink: float
+    drift: float
+
+    def restart(self) -> None:
+        import mujoco
+
+        d = self.data
+        d.qpos[:], d.qvel[:], d.act[:], d.time = (self.state[0], self.state[1], self.state[2],
+                                                  self.state[3])
+        d.xfrc_applied[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+
+def _scene(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
+           stability: StabilityParams, params: PhysicsParams,
+           parts: list[FloatArray] | None) -> tuple[_Scene, FloatArray]:
+    model, frame = _model(mesh, grasp, tip_a, tip_b, stability.mu, params, parts)
+    data, rest, drift = _settled(model, stability.grip_force, params)
+    body = model.body("object").id
+    # at rest, within the model's settling reach of where the pads closed
+    equilibrium = drift <= SETTLE_REACH and float(np.linalg.norm(
+        _velocity(model, data, body)[3:])) < 0.01
+    fingers = [int(model.jnt_qposadr[model.joint(f).id]) for f in ("f1", "f2")]
+    sink = float(np.mean(data.qpos[fingers])) - BACKOFF  # the pads' advance past first touch
+    state = (data.qpos.copy(), data.qvel.copy(), data.act.copy(), float(data.time))
+    return _Scene(model=model, data=data, body=body, rest=rest, state=state,
+                  equilibrium=bool(equilibrium), sink=sink, drift=drift), frame
+
+
+def _ramp(scene: _Scene, e: FloatArray, params: PhysicsParams) -> float:
+    """The force (N) at which a ramped pull along ``e`` through the centre of mass breaks the
+    grasp: the centre of mass speeds off or has moved ``slip`` from rest."""
+    import mujoco
+
+    scene.restart()
+    model, data, body = scene.model, scene.data, scene.body
+    force = 0.0
+    while force < params.max_force:
+        force += params.ramp * params.timestep
+        data.xfrc_applied[body, :3] = force * e
+        mujoco.mj_step(model, data)
+        # slip onset: the centre of mass speeds off (creep stays far slower), or it has moved
+        # ``slip`` from rest (a turn about it is no slip)
+        if (float(np.linalg.norm(_velocity(model, data, body)[3:])) > params.slip_speed
+                or np.linalg.norm(data.xipos[body] - scene.rest) > params.slip):
+            return force
+    return params.max_force
 
 
 def pull_test(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
@@ -253,44 +333,45 @@ def pull_test(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     """The pull test of :func:`tipforge.stability.pull_test` in MuJoCo (module doc): the same
     grasp, grip force and μ, directions in the first finger's frame. ``parts``: the object's
     convex parts if already decomposed (:func:`object_parts`)."""
+    sp = stability or StabilityParams()
+    params = params or PhysicsParams()
+    scene, frame = _scene(mesh, grasp, tip_a, tip_b, sp, params, parts)
+    axes = {"+X": frame[:, 0], "-X": -frame[:, 0], "+Y": frame[:, 1], "-Y": -frame[:, 1],
+            "+Z": frame[:, 2], "-Z": -frame[:, 2]}
+    out = {name: _ramp(scene, axes[name], params) if scene.equilibrium else 0.0
+           for name in directions}
+    return PhysicsPull(force=out, equilibrium=scene.equilibrium, sink=scene.sink,
+                       drift=scene.drift)
+
+
+def twist_test(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
+               stability: StabilityParams | None = None, params: PhysicsParams | None = None,
+               parts: list[FloatArray] | None = None) -> float:
+    """The largest pure torque (N·m) about the grasp axis (from the second contact to the first)
+    the simulated grasp holds: a ramped couple until the object turns ``twist_slip`` from rest
+    or faster than ``twist_speed`` (:func:`tipforge.stability.twist_test` in MuJoCo)."""
     import mujoco
 
     sp = stability or StabilityParams()
     params = params or PhysicsParams()
-    model, frame = _model(mesh, grasp, tip_a, tip_b, sp.mu, params, parts)
-    axes = {"+X": frame[:, 0], "-X": -frame[:, 0], "+Y": frame[:, 1], "-Y": -frame[:, 1],
-            "+Z": frame[:, 2], "-Z": -frame[:, 2]}
-    data, rest, drift = _settled(model, sp.grip_force, params)
-    settled_state = (data.qpos.copy(), data.qvel.copy(), data.act.copy(), data.time)
-    body = model.body("object").id
-    # at rest, within the model's settling reach of where the pads closed
-    equilibrium = drift <= SETTLE_REACH and _com_speed(model, data, body) < 0.01
-    fingers = [int(model.jnt_qposadr[model.joint(f).id]) for f in ("f1", "f2")]
-    sink = float(np.mean(data.qpos[fingers])) - BACKOFF  # the pads' advance past first touch
-    out = {}
-    for name in directions:
-        if not equilibrium:
-            out[name] = 0.0
-            continue
-        data.qpos[:], data.qvel[:] = settled_state[0], settled_state[1]
-        data.act[:], data.time = settled_state[2], settled_state[3]
-        data.xfrc_applied[:] = 0.0
-        mujoco.mj_forward(model, data)
-        e = axes[name]
-        force, broke = 0.0, False
-        while force < params.max_force:
-            force += params.ramp * params.timestep
-            data.xfrc_applied[body, :3] = force * e
-            mujoco.mj_step(model, data)
-            # slip onset: the centre of mass speeds off (creep stays far slower), or it has
-            # moved ``slip`` from rest (a turn about it is no slip)
-            if (_com_speed(model, data, body) > params.slip_speed
-                    or np.linalg.norm(data.xipos[body] - rest) > params.slip):
-                broke = True
-                break
-        out[name] = force if broke else params.max_force
-        data.xfrc_applied[:] = 0.0
-    return PhysicsPull(force=out, equilibrium=bool(equilibrium), sink=sink, drift=drift)
+    g = as_grasp(grasp)
+    scene, _ = _scene(mesh, g, tip_a, tip_b, sp, params, parts)
+    if not scene.equilibrium:
+        return 0.0
+    axis = (g.c1 - g.c2) / np.linalg.norm(g.c1 - g.c2)
+    scene.restart()
+    model, data, body = scene.model, scene.data, scene.body
+    start = data.xquat[body].copy()
+    torque = 0.0
+    while torque < params.max_force:
+        torque += params.twist_ramp * params.timestep
+        data.xfrc_applied[body, 3:] = torque * axis
+        mujoco.mj_step(model, data)
+        turned = 2.0 * np.arccos(min(1.0, abs(float(np.dot(start, data.xquat[body])))))
+        if turned > params.twist_slip or abs(float(
+                _velocity(model, data, body)[:3] @ axis)) > params.twist_speed:
+            return torque
+    return params.max_force
 
 
 #: Pull directions of the physics check: the paper's four (±X^F, ±Z^F).

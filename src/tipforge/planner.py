@@ -68,7 +68,7 @@ from tipforge.candidates import (
 )
 from tipforge.checks import FloatArray, check_points
 from tipforge.contact import SCREEN_VOXEL, DifferenceTarget, HeightTable, TipShape
-from tipforge.defaults import MIN_AREA_POINTS, SAMPLING_DENSITY
+from tipforge.defaults import MIN_AREA_POINTS, MU, SAMPLING_DENSITY
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.gripper import GripperSpec, ObjectDistance, collision_free
@@ -110,8 +110,8 @@ class PlannerParams:
         ``"solid"`` (default): every pair of line crossings that bounds solid material;
         ``"outermost"``: the two outermost intersections (Algorithm 2).
     antipodal, epsilon, mu
-        ``"friction"`` (default): the grasp axis inside both friction cones of ``mu`` = 0.5
-        (:class:`tipforge.stability.StabilityParams`' friction); ``"epsilon"``: eq. 11's
+        ``"friction"`` (default): the grasp axis inside both friction cones of ``mu``
+        (``defaults.MU``, the stability model's friction too); ``"epsilon"``: eq. 11's
         ``|n1 + n2| ≤ ε``, ε = 0.25 (normals within ~14° of opposition, ``2 sin(θ/2) = ε``).
     centre_mode, centres, refine_centres, centre_radius
         ``"spread"`` (default): ``centres`` = 8 candidate centres, the centre of mass and the
@@ -158,7 +158,7 @@ class PlannerParams:
     crossings: str = "solid"
     antipodal: str = "friction"
     epsilon: float = 0.25
-    mu: float = 0.5
+    mu: float = MU
     centre_mode: str = "spread"
     centres: int = 8
     refine_centres: int = 2

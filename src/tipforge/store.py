@@ -185,11 +185,15 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("equilibrium", pa.bool_(), True),
         ("squeeze", pa.float64(), True),
         ("settled_mm", pa.float64(), True),
+        ("settled_deg", pa.float64(), True),
+        ("turn_deg", pa.float64(), True),
         doc="Pull-test break force per direction of the first finger's frame (N, uncapped) "
-            "and capped at the paper's 30 N dynamometer limit, from the object's rest position "
-            "after closing; equilibrium False (every force 0) when there is none (the object "
-            "is squeezed out under no load); squeeze is the net force at closing (N) and "
-            "settled_mm how far the object moved to rest.",
+            "and capped at the paper's 30 N dynamometer limit, from the object's rest pose "
+            "after closing, the object free to move and turn (six degrees of freedom); "
+            "equilibrium False (every force 0) when there is none (the object is squeezed out "
+            "under no load); squeeze is the net force at closing (N), settled_mm and "
+            "settled_deg how far the object moved and turned to rest, turn_deg how far it had "
+            "turned from rest when that pull broke.",
     ),
     "robustness": _schema(
         ("object", pa.string(), False),
@@ -203,11 +207,14 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("residual_rms_mm", pa.float64(), True),
         ("samples", pa.int32(), False),
         ("seed", pa.int64(), False),
+        ("forces", pa.list_(pa.float64()), True),
         doc="Monte Carlo over positioning error and friction: probability of resisting the "
             "stated pull (N; default the paper's 30 N) in every paper direction with its 95 % "
             "Wilson interval (success_low, success_high), mean and 5th percentile of the minimum "
-            "break force (N), mean RMS height error √(γ/2) of the perturbed contacts (mm); the "
-            "same seed per object for every pair (paired).",
+            "break force (N; a pull that holds the load stops there), mean RMS height error "
+            "√(γ/2) of the perturbed contacts (mm), and each sample's least break force "
+            "(forces, N: the paired outcomes of the McNemar test against flat); the same seed "
+            "per object for every pair (paired).",
     ),
     "physics_check": _schema(
         ("object", pa.string(), False),
@@ -243,8 +250,8 @@ DERIVED_COLUMNS: dict[tuple[str, str], Callable[[pa.Table], pa.Array]] = {
 ADDED_COLUMNS = {
     "fingertips": ("lsq_objective", "starts", "start_spread"),
     "design_residuals": ("surface",),
-    "stability": ("equilibrium", "squeeze", "settled_mm"),
-    "robustness": ("success_low", "success_high"),
+    "stability": ("equilibrium", "squeeze", "settled_mm", "settled_deg", "turn_deg"),
+    "robustness": ("success_low", "success_high", "forces"),
 }
 
 
