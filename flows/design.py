@@ -17,7 +17,7 @@ from tasks import persist
 from tasks import report as r
 from tipforge import designing
 from tipforge.catalog import shipped_catalog
-from tipforge.defaults import DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
+from tipforge.defaults import BASIN_HOPS, DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
 
 
 def design_steps(run: Path, training: str, params: designing.DesignParams) -> dict[str, Path]:
@@ -71,12 +71,13 @@ def run_design(run: Path, training: str, params: designing.DesignParams,
 @flow(name="design", log_prints=True)
 def design(training: str | None = None, run_dir: str | None = None, runs_root: str = "runs",
            seed: int = DEFAULT_SEED, density: float = SAMPLING_DENSITY, k: int | None = None,
-           k_max: int = K_MAX, clustering: str = "exact") -> dict[str, Any]:
+           k_max: int = K_MAX, clustering: str = "exact",
+           hops: int = BASIN_HOPS) -> dict[str, Any]:
     """Design fingertips from the training catalog (default: shipped) into ``run_dir`` (default:
     a new directory under ``runs_root``), record it and build the report."""
     training = training or str(shipped_catalog("training"))
     params = designing.DesignParams(density=density, seed=seed, k=k, k_max=k_max,
-                                    clustering=clustering)
+                                    clustering=clustering, hops=hops)
     run = Path(run_dir) if run_dir else persist.reserve_run.submit(runs_root).result()
     paths = run_design(run, training, params, final=True)
     return {"run_dir": run, "report": report(run, publish=False), **paths}

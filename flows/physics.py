@@ -36,12 +36,9 @@ def physics_steps(run: Path, jobs: list[tuple[str, list[str]]]
     return r.physics_agreement.submit(run).result(), failures
 
 
-@flow(name="physics", log_prints=True)
-def physics(run_dir: str, pairs: list[str] | None = None) -> dict[str, Any]:
-    """Simulate the run's feasible plans of ``pairs`` (default: the flat pair and the designed
-    pair of lowest median residual) in MuJoCo; write ``physics_check`` and rebuild the report.
-    Returns the agreement figures (:func:`tipforge.physics.agreement`)."""
-    run = Path(run_dir)
+def run_physics(run: Path, pairs: list[str] | None) -> dict[str, Any]:
+    """The physics stage recorded in the manifest (an optional check: it records its own
+    stage, not the run's outcome); returns the agreement figures."""
     jobs, benchmark = t.jobs.submit(run, pairs).result()
     chosen = sorted({p for _, ps in jobs for p in ps})
     persist.begin_stage.submit(run, "physics", {"pairs": chosen,
@@ -53,5 +50,15 @@ def physics(run_dir: str, pairs: list[str] | None = None) -> dict[str, Any]:
     persist.end_stage.submit(run, "physics", "failed" if failures else "completed",
                              "; ".join(failures)[:500], {"physics": seconds},
                              final=False, restore=True).result()
+    return figures
+
+
+@flow(name="physics", log_prints=True)
+def physics(run_dir: str, pairs: list[str] | None = None) -> dict[str, Any]:
+    """Simulate the run's feasible plans of ``pairs`` (default: the flat pair and the designed
+    pair of lowest median residual) in MuJoCo; write ``physics_check`` and rebuild the report.
+    Returns the agreement figures (:func:`tipforge.physics.agreement`)."""
+    run = Path(run_dir)
+    figures = run_physics(run, pairs)
     report(run, publish=False)
     return figures

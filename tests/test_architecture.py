@@ -92,6 +92,9 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
     (["--planner", "magic"], "planner in realistic, paper, got 'magic'"),
     (["--planner", "paper", "--gripper", "g.yaml"], "no gripper model"),
     (["--gripper", "missing.yaml"], "gripper file does not exist"),
+    (["--hops", "-1"], "hops to be a count ≥ 0, got -1"),
+    (["--hops", "1.5"], "Invalid value for '--hops'"),
+    (["--no-such-option"], "No such option: --no-such-option"),
 ])
 def test_bad_options_fail_first_in_one_line_and_leave_no_run(tmp_path, args, message):
     (tmp_path / "g.yaml").write_text("gripper: g\n")

@@ -291,3 +291,20 @@ def test_exported_files_pass_admesh_and_slice(training, tmp_path):
         first = float(re.search(r"^; first_layer_height = ([\d.]+)", text, re.M).group(1))
         expected = 1 + (height - first) / layer
         assert abs(text.count(";LAYER_CHANGE") - expected) <= 1.5, (path, expected)
+
+
+def test_more_hops_are_never_worse_and_the_same_seed_gives_the_same_design():
+    """The design's search budget is a count of basin hops: hop k draws the same perturbation
+    whatever the count and the best is kept, so more hops never give a worse design; the same
+    seed and count give the same design; a count that is not one is refused."""
+    tip = TipShape()
+    areas = primitive_areas("corner", 60.0, tip, angles=(0.0, 40.0))  # sharp: many basins
+    few = design(areas, tip, hops=1, rng=3)
+    many = design(areas, tip, hops=3, rng=3)
+    assert many.objective <= few.objective
+    again = design(areas, tip, hops=3, rng=3)
+    assert np.array_equal(again.control, many.control)
+    assert len(many.start_names) == len(few.start_names) + 2
+    for bad in (-1, 1.5, True):
+        with pytest.raises(FingertipError, match="hops"):
+            design(areas, tip, hops=bad)

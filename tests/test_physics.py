@@ -167,3 +167,26 @@ def test_the_physics_command_checks_a_run(pipeline_run, tmp_path):
     assert "Physics check" in (run / "report.html").read_text()
     bad = CliRunner().invoke(app, ["physics", str(run), "--pair", "X-Y"])
     assert bad.exit_code == 2 and "X-Y" in bad.output and "Traceback" not in bad.output
+
+
+def test_a_run_with_the_physics_option_checks_its_plans(prefect_api, tmp_path):
+    """`tipforge run --physics`: the pipeline evaluates, then simulates the flat pair and the
+    designed pair of lowest median residual, and the report shows the agreement section."""
+    from typer.testing import CliRunner
+
+    from tipforge import store
+    from tipforge.cli import app
+
+    cat = tmp_path / "one.yaml"
+    cat.write_text("catalog: one\nobjects:\n  - name: block\n"
+                   "    shape: {type: box, extents: [0.04, 0.05, 0.06]}\n")
+    result = CliRunner().invoke(app, ["run", "--runs-root", str(tmp_path / "runs"),
+                                      "--benchmark", str(cat), "--physics", "--iterations", "5",
+                                      "--robustness-samples", "4"])
+    assert result.exit_code == 0, result.output
+    (run,) = (tmp_path / "runs").glob("run-*")
+    check = store.read_table(run, "physics_check").to_pandas()
+    assert set(check.direction) == {"+X", "-X", "+Z", "-Z"} and "flat-flat" in set(check.pair)
+    assert "designed beats flat, both models agree" in result.output
+    html = (run / "report.html").read_text()
+    assert "Physics check" in html and "Break force per paper direction" in html

@@ -24,9 +24,11 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from typer.core import TyperGroup
 
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.defaults import (
+    BASIN_HOPS,
     DEFAULT_SEED,
     K_MAX,
     PIPELINE_PLANNER_ITERATIONS,
@@ -35,7 +37,34 @@ from tipforge.defaults import (
 )
 from tipforge.errors import TipforgeError
 
-app = typer.Typer(no_args_is_help=True, add_completion=False,
+class _OneLineErrors(TyperGroup):
+    """Typer's command group, except that a bad option value or a usage error (click's
+    ``UsageError``: a value that does not parse, an unknown option) is one line,
+    ``tipforge: error: ...``, exit 2, like every other bad input (not a usage box)."""
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:
+        from typer.exceptions import TyperException
+
+        if not kwargs.get("standalone_mode", True):
+            return super().main(*args, **kwargs)
+        try:
+            # not standalone: click's errors come here instead of into a usage box, and a
+            # command's typer.Exit comes back as its code
+            code = super().main(*args, **{**kwargs, "standalone_mode": False})
+        except TyperException as exc:  # click's UsageError and its kin (typer vendors click)
+            ctx = getattr(exc, "ctx", None)
+            if type(exc).__name__ == "NoArgsIsHelpError" and ctx is not None:
+                typer.echo(ctx.get_help())
+            else:
+                typer.echo(f"tipforge: error: {exc.format_message()}", err=True)
+            sys.exit(getattr(exc, "exit_code", 2))
+        except typer.Abort:
+            typer.echo("tipforge: error: aborted", err=True)
+            sys.exit(130)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+app = typer.Typer(no_args_is_help=True, add_completion=False, cls=_OneLineErrors,
                   help="Design robot fingertips on contact primitives and plan grasps on them.")
 catalog_app = typer.Typer(no_args_is_help=True, help="Catalog files: check them.")
 app.add_typer(catalog_app, name="catalog")
@@ -67,6 +96,9 @@ Seed = Annotated[int, typer.Option(help="Seed of all sampling (an integer ≥ 0)
 Density = Annotated[float, typer.Option(help="Surface samples per m²")]
 FixedK = Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
 Iterations = Annotated[int, typer.Option(help="Planner samples per range (Algorithm 2)")]
+Hops = Annotated[int, typer.Option(
+    help="Basin hops of each fingertip's design: a count (the same seed, the same design); "
+         "more are never worse and cost more (docs/benchmarks.md)")]
 RobustnessSamples = Annotated[int, typer.Option(help="Perturbed grasps per plan")]
 Pairs = Annotated[list[str] | None, typer.Option(
     help="A fingertip pair to evaluate, e.g. I-II (repeatable; default: every pair)")]
@@ -220,12 +252,13 @@ def _print_design(run_dir: Path) -> None:
     typer.echo(f"  printable STL/3MF: {run_dir / 'fingertips'}")
 
 
-def _checked_design(training: Path | None, seed: int, density: float, k: int | None) -> str:
+def _checked_design(training: Path | None, seed: int, density: float, k: int | None,
+                    hops: int) -> str:
     """The training catalog, checked with the design's parameters (before any run exists)."""
     from tipforge import designing
 
     path = str(training) if training else str(shipped_catalog("training"))
-    params = designing.DesignParams(density=density, seed=seed, k=k)
+    params = designing.DesignParams(density=density, seed=seed, k=k, hops=hops)
     designing.check_training(load_catalog(path), params)
     return path
 
@@ -270,11 +303,15 @@ def run(
     seed: Seed = DEFAULT_SEED,
     density: Density = SAMPLING_DENSITY,
     k: FixedK = None,
+    hops: Hops = BASIN_HOPS,
     iterations: Iterations = PIPELINE_PLANNER_ITERATIONS,
     robustness_samples: RobustnessSamples = PIPELINE_ROBUSTNESS_SAMPLES,
     pair: Pairs = None,
     planner: Planner = "realistic",
     gripper: Gripper = None,
+    physics: Annotated[bool, typer.Option(
+        "--physics", help="Check the pull test in MuJoCo after the evaluation (opt-in; needs "
+        "tipforge[physics])")] = False,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,
 ) -> None:
@@ -288,7 +325,9 @@ def run(
         from tipforge.evaluation import possible_fingertips
 
         _check_runner(runner, workers, dask_address)
-        train = _checked_design(training, seed, density, k)
+        if physics:
+            _check_physics()
+        train = _checked_design(training, seed, density, k, hops)
         bench = _checked_evaluation(benchmark, seed, iterations, robustness_samples, pair,
                                     planner, gripper, possible_fingertips(
                                         load_catalog(train), k))
@@ -301,10 +340,15 @@ def run(
                               benchmark=bench, run_dir=str(run_dir), seed=seed, density=density,
                               k=k, iterations=iterations, robustness_samples=robustness_samples,
                               pairs=pair, planner=planner,
-                              gripper=str(gripper) if gripper else None)
+                              gripper=str(gripper) if gripper else None, physics=physics,
+                              hops=hops)
         finally:
             _drop_if_unstarted(run_dir)
         _print_run(run_dir)
+        if physics:
+            from reports.summary import physics_agreement
+
+            _print_agreement(physics_agreement(run_dir))
         typer.echo(f"output: {run_dir}")
         typer.echo(f"report: {run_dir / 'report.html'}")
         _outcome(state, "run")
@@ -317,6 +361,7 @@ def design(
     seed: Seed = DEFAULT_SEED,
     density: Density = SAMPLING_DENSITY,
     k: FixedK = None,
+    hops: Hops = BASIN_HOPS,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,
 ) -> None:
@@ -324,14 +369,15 @@ def design(
     with _command():
         _prefect_environment(verbose)
         _check_runner(runner, workers, dask_address)
-        train = _checked_design(training, seed, density, k)
+        train = _checked_design(training, seed, density, k, hops)
         from flows.design import design as design_flow
 
         run_dir = _reserve(runs_root)
         typer.echo(f"tipforge design → {run_dir}")
         try:
             _run_flow(design_flow, runner, workers, dask_address, training=train,
-                      run_dir=str(run_dir), seed=seed, density=density, k=k, k_max=K_MAX)
+                      run_dir=str(run_dir), seed=seed, density=density, k=k, k_max=K_MAX,
+                      hops=hops)
         finally:
             _drop_if_unstarted(run_dir)
         _print_run(run_dir)
@@ -394,12 +440,7 @@ def physics(
         if not (run_dir / "plans.parquet").is_file():
             raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge "
                                 f"evaluate` first")
-        try:
-            import coacd  # noqa: F401
-            import mujoco  # noqa: F401
-        except ImportError as exc:
-            raise TipforgeError(f"physics: needs MuJoCo and CoACD (pip install "
-                                f"'tipforge[physics]'): {exc}") from None
+        _check_physics()
         evaluation.physics_pairs(store.read_table(run_dir, "plans").to_pandas(), pair)
         _check_runner(runner, workers, dask_address)
         from flows.physics import physics as physics_flow
@@ -409,13 +450,28 @@ def physics(
                           pairs=pair)
         figures = state.result(raise_on_failure=False)
         if isinstance(figures, dict):
-            for d, v in figures["directions"].items():
-                typer.echo(f"  {d}: Spearman {v['spearman']:.2f} over {v['plans']} plans, "
-                           f"median MuJoCo / model {_fmt_ratio(v['median_ratio'])}")
-            typer.echo(f"  designed beats flat, both models agree: "
-                       f"{figures['beats_flat_agree']}")
+            _print_agreement(figures)
         typer.echo(f"report: {run_dir / 'report.html'}")
         _outcome(state, "physics")
+
+
+def _check_physics() -> None:
+    try:
+        import coacd  # noqa: F401
+        import mujoco  # noqa: F401
+    except ImportError as exc:
+        raise TipforgeError(f"physics: needs MuJoCo and CoACD (pip install "
+                            f"'tipforge[physics]'): {exc}") from None
+
+
+def _print_agreement(figures: dict[str, Any]) -> None:
+    """The physics check's agreement figures (:func:`tipforge.physics.agreement`)."""
+    for d, v in figures["directions"].items():
+        rho = ("undefined (" + v["constant"] + ")" if v.get("spearman") is None
+               else f"{v['spearman']:.2f}")
+        typer.echo(f"  {d}: Spearman {rho} over {v['plans']} plans, median MuJoCo / model "
+                   f"{_fmt_ratio(v['median_ratio'])}")
+    typer.echo(f"  designed beats flat, both models agree: {figures['beats_flat_agree']}")
 
 
 def _fmt_ratio(v: float | None) -> str:

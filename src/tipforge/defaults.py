@@ -61,9 +61,18 @@ TOUCH_TOL = 1.0e-7
 #: float rounding (about 1e-16 relative) may separate γ_ij from γ_ji; 1e-9 leaves margin.
 SYMMETRY_RTOL = 1e-9
 
-# --- Contact primitives ---------------------------------------------------------------------
+# --- Contact primitives and fingertips --------------------------------------------------------
 #: Largest K on the elbow curve: the paper found K = 3 or 4; 8 leaves room past the knee.
 K_MAX = 8
+#: Basin hops of a fingertip's design after its starts (bounded least squares, its smooth
+#: variant, flat, the mean of the member areas' own fits): eq. 10 against a discretised surface
+#: has many local optima (the starts' optima differ by up to 32 % on sharp corners and thin
+#: cylinders). Each hop perturbs the best design so far (alternately re-drawing 2-5 control
+#: heights within the bounds, and Gaussian noise of a quarter of the box depth on all of them),
+#: minimises again and keeps the result if better. 12 (bench/fingertip.py, docs/benchmarks.md:
+#: the hops curve): most of the gap to the best of 50 random starts closed at a quarter of
+#: their cost; a design takes seconds and a print hours, and `--hops` buys the rest.
+BASIN_HOPS = 12
 
 # --- Contact physics ------------------------------------------------------------------------
 #: Friction coefficient μ of the printed rubber-like pads on the objects: 0.5, a conservative

@@ -18,7 +18,7 @@ from tipforge.checks import check_seed
 from tipforge.clustering import METHODS as CLUSTERING_METHODS
 from tipforge.clustering import Clustering, ClusteringError, cluster, elbow_of
 from tipforge.contact import TipShape, difference_pairs
-from tipforge.defaults import DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
+from tipforge.defaults import BASIN_HOPS, DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, flat, least_squares
 from tipforge.printing import export_3mf, export_stl, solid
@@ -42,6 +42,8 @@ class DesignParams:
     clustering: str = "exact"
     #: Fix K instead of taking the knee (None: the elbow decides).
     k: int | None = None
+    #: Basin hops of each fingertip's design (``defaults.BASIN_HOPS``, why there).
+    hops: int = BASIN_HOPS
 
     def __post_init__(self) -> None:
         if not isinstance(self.tip, TipShape):
@@ -58,6 +60,8 @@ class DesignParams:
                                    or self.k < 1):
             raise DesignError(f"design: expected the number of primitives k ≥ 1, got "
                               f"{self.k!r}")
+        if isinstance(self.hops, bool) or not isinstance(self.hops, int) or self.hops < 0:
+            raise DesignError(f"design: expected hops to be a count ≥ 0, got {self.hops!r}")
         if self.clustering not in CLUSTERING_METHODS:
             raise DesignError(f"design: expected clustering in "
                               f"{', '.join(CLUSTERING_METHODS)}, got {self.clustering!r}")
@@ -173,8 +177,6 @@ def primitive_tables(areas_path: Path, differences_path: Path,
             "primitives": store.primitives_table(ids, result.best.labels, result.chosen)}
 
 
-
-
 def primitives(primitives_path: Path) -> list[int]:
     """The primitives of a stored assignment, in order."""
     return sorted(set(store.read_table_at(primitives_path, "primitives").column(
@@ -194,7 +196,7 @@ def design_primitive(areas_path: Path, primitives_path: Path, primitive: int,
         raise TipforgeError(f"primitive {primitive} has no member contact areas")
     name = store.fingertip_name(primitive)
     points = [a.area.points for a in members]
-    d = design(points, params.tip)
+    d = design(points, params.tip, hops=params.hops)
     fit_res = least_squares(params.tip, points).residuals
     flat_res = flat(params.tip, points).residuals
     residual_rows = []

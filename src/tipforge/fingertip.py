@@ -57,7 +57,7 @@ from numpy.typing import ArrayLike
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-from tipforge import bezier
+from tipforge import bezier, defaults
 from tipforge.checks import FloatArray, check_points
 from tipforge.contact import ContactArea, TipShape
 from tipforge.defaults import MIN_AREA_POINTS
@@ -226,16 +226,8 @@ SMOOTHING = 1e-4
 #: surface by ~1e-7 mm (tests/test_fingertip.py), so the baseline is the best bounded z-only
 #: least-squares fit.
 LSQ_TIE_BREAK = 1e-12
-#: Basin hops after the starts (bounded least squares, its smooth variant, flat, the mean of the
-#: member areas' own fits): eq. 10 against a discretised surface has many local optima
-#: (bench/fingertip.py: the starts' optima differ by up to 32 % on sharp corners and thin
-#: cylinders). Each hop perturbs
-#: the best design so far, alternately re-drawing 2-5 control heights uniformly within the
-#: bounds and adding Gaussian noise of a quarter of the box depth to all of them, minimises
-#: again and keeps the result if it is better. Measured against the best of 50 random starts
-#: (bench/fingertip.py, docs/benchmarks.md): 12 hops close most of the gap at a quarter of the
-#: cost of 50 starts, though not within 1 % of them on sharp 60° features (docs/benchmarks.md).
-BASIN_HOPS = 12
+#: Basin hops after the starts (``defaults.BASIN_HOPS``, why there).
+BASIN_HOPS = defaults.BASIN_HOPS
 HOP_SUBSET = (2, 5)
 HOP_SIGMA = 0.25
 #: A control height this close to a bound (mm) is "at" it.
@@ -557,6 +549,7 @@ def design(
     ftol: float = DEFAULT_FTOL,
     strict: bool = True,
     rng: np.random.Generator | int | None = 0,
+    hops: int = BASIN_HOPS,
 ) -> Design:
     """Optimise one fingertip surface for a contact primitive (eq. 10) by SLSQP from several
     starts; never worse than the bounded least-squares fit.
@@ -574,6 +567,10 @@ def design(
     strict : raise ``FingertipError`` when the best start did not converge (default). With
         ``strict=False`` the unconverged design is returned with ``converged=False``.
     rng : seed of the basin hops (the same seed, the same design).
+    hops : basin hops after the starts (``BASIN_HOPS``, why there): a count, not a time budget,
+        so the same seed gives the same design; hop k draws the same perturbation whatever the
+        count, and the best is kept, so more hops are never worse (bench/fingertip.py measures
+        what each costs and gains).
 
     Returns
     -------
@@ -598,7 +595,9 @@ def design(
     # the best certified start (a lower uncertified one would make a strict design fail)
     best = min(results, key=lambda r: (not r.converged, r.best.value))
     gen = np.random.default_rng(rng)
-    for k in range(BASIN_HOPS):
+    if isinstance(hops, bool) or int(hops) != hops or hops < 0:
+        raise FingertipError(f"Expected hops to be a count ≥ 0, got {hops!r}")
+    for k in range(int(hops)):
         solution, count = _solve(problem, _hop(problem, best.best.z, k, gen))
         results.append(solution)
         names.append(f"hop {k + 1}")

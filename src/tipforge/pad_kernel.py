@@ -98,22 +98,46 @@ def _pressure(delta: float, k: float, s: float, core: float) -> float:  # pragma
     return k * soft + core * k * (delta - soft)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
+def _load(knots: FloatArray, weights: FloatArray, r: float) -> tuple[float, float]:
+    """The mean load ``Σ w (knot - r)⁺`` at retraction r, and the weight of the knots above r
+    (minus its slope)."""  # pragma: no cover - compiled
+    load, active = 0.0, 0.0
+    for j in range(len(knots)):
+        if knots[j] > r:
+            load += weights[j] * (knots[j] - r)
+            active += weights[j]
+    return load, active
+
+
+@njit(cache=True)
 def _root(knots: FloatArray, weights: FloatArray, force: float) -> float:  # pragma: no cover
-    """pads.Opening.root for one pose: knots and weights sorted by decreasing knot."""
-    cw, cwt = 0.0, 0.0
-    n = len(knots)
-    for j in range(n):
-        w = weights[j]
-        cw += w
-        if w > 0.0:
-            cwt += w * knots[j]
-        if cw > 0.0:
-            r = (cwt - force) / cw
-            lower = knots[j + 1] if j + 1 < n else -np.inf
-            if r <= knots[j] and r >= lower:
-                return r
-    return np.nan
+    """The retraction r at which the load (:func:`_load`: convex, decreasing, piecewise linear)
+    is ``force``: Newton's steps from a point left of the root, where the load is at least the
+    force; each stays left of the root (convexity) and the step from the root's own piece lands
+    on it exactly, so the result is pads.Opening.root's (which sorts the knots instead) to
+    rounding. NaN without knots."""
+    if len(knots) == 0:
+        return np.nan
+    low, total = knots[0], 0.0
+    for j in range(len(knots)):
+        low = min(low, knots[j])
+        total += weights[j]
+    if not total > 0.0:
+        return np.nan
+    r = low - force / total  # every knot above it: the load there is at least the force
+    for _ in range(ROOT_ITERATIONS):
+        load, active = _load(knots, weights, r)
+        step = (load - force) / active
+        if not step > 1e-15 * (abs(r) + 1e-9):
+            break
+        r += step
+    return r
+
+
+#: Newton steps of the opening's root at most (it crosses the load's pieces several at a time;
+#: measured: 3-6 steps on the benchmark's pulls).
+ROOT_ITERATIONS = 64
 
 
 @njit(cache=True, nogil=True)
@@ -147,7 +171,7 @@ def wrench_kernel(x: FloatArray, gid: np.ndarray, length: float, com: FloatArray
                 ok[p, i] = _meet(q, t, tips[g, p, i], anchors[g, p, i], table, offset[g, p],
                                  nx[g, p], ny[g, p], origin[g, p, 0], origin[g, p, 1], cell,
                                  cos_min, slope_min, geo[p, i])
-        # the gripper's opening: knots sorted by decreasing value (pads.Opening)
+        # the gripper's opening (pads.Opening): the knots of its piecewise-linear load
         m = 0
         for p in range(2):
             w = k[g, p] * area[g, p] / 2.0
@@ -155,12 +179,8 @@ def wrench_kernel(x: FloatArray, gid: np.ndarray, length: float, com: FloatArray
                 if ok[p, i]:
                     knots[m], weights[m] = geo[p, i, 0], w
                     knots[m + 1], weights[m + 1] = geo[p, i, 0] - s[g, p], (core - 1.0) * w
-                else:
-                    knots[m], weights[m] = -np.inf, 0.0
-                    knots[m + 1], weights[m + 1] = -np.inf, 0.0
-                m += 2
-        order = np.argsort(-knots)
-        ks, ws = knots[order], weights[order]
+                    m += 2
+        ks, ws = knots[:m], weights[:m]
         r = _root(ks, ws, grip_force)
         held[b] = np.isfinite(r)
         if not held[b]:

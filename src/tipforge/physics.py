@@ -404,22 +404,20 @@ def check_rows(mesh: trimesh.Trimesh, obj: str, plan: dict[str, Any],
 
 def agreement(rows: Any, flat: str = "flat-flat") -> dict[str, Any]:
     """How the two models agree over ``physics_check`` rows (a DataFrame): per direction the
-    Spearman rank correlation of their break forces over plans and the median ratio
-    MuJoCo / model; and per (object, designed pair) whether both say the designed pair beats
-    the flat one (break force, minimum over the checked directions), with the cases where
-    they disagree."""
-    from scipy.stats import spearmanr
-
+    Spearman rank correlation of their break forces over plans (None, with which side is
+    constant, where one side's forces do not vary: a rank correlation is undefined there) and
+    the median ratio MuJoCo / model; and per (object, designed pair) whether both say the
+    designed pair beats the flat one (break force, minimum over the checked directions), with
+    the cases where they disagree."""
     out: dict[str, Any] = {"directions": {}}
     for d, g in rows.groupby("direction"):
-        rho = spearmanr(g.model_force, g.mujoco_force).statistic if len(g) > 2 else float("nan")
         ok = g.model_force > 0
         ratio = float((g.mujoco_force[ok] / g.model_force[ok]).median()) if ok.any() else None
-        out["directions"][d] = {"plans": len(g), "spearman": float(rho), "median_ratio": ratio}
+        out["directions"][d] = {"plans": len(g), **_rank_correlation(g.model_force,
+                                                                     g.mujoco_force),
+                                "median_ratio": ratio}
     every = rows.groupby(["object", "pair"])[["model_force", "mujoco_force"]].min()
-    rho_all = spearmanr(every.model_force, every.mujoco_force).statistic if len(every) > 2 \
-        else float("nan")
-    out["spearman_min"] = float(rho_all)
+    out["spearman_min"] = _rank_correlation(every.model_force, every.mujoco_force)["spearman"]
     verdicts = []
     for obj, g in every.reset_index().groupby("object"):
         base = g[g.pair == flat]
@@ -435,3 +433,17 @@ def agreement(rows: Any, flat: str = "flat-flat") -> dict[str, Any]:
     out["beats_flat_agreement"] = len(same) / len(verdicts) if verdicts else None
     out["disagree"] = [v for v in verdicts if v not in same]
     return out
+
+
+def _rank_correlation(model: Any, mujoco: Any) -> dict[str, Any]:
+    """Spearman's ρ of two samples, or None with the side whose values are all equal (or
+    "too few plans" below three)."""
+    from scipy.stats import spearmanr
+
+    if len(model) < 3:
+        return {"spearman": None, "constant": "too few plans"}
+    flat = [name for name, v in (("model", model), ("MuJoCo", mujoco))
+            if float(np.ptp(np.asarray(v, dtype=np.float64))) <= 1e-9]
+    if flat:
+        return {"spearman": None, "constant": " and ".join(flat) + " constant"}
+    return {"spearman": float(spearmanr(model, mujoco).statistic), "constant": ""}

@@ -321,3 +321,26 @@ def twist_test(mesh: trimesh.Trimesh | PointCloud, grasp: Any, tip_a: Design, ti
     path = follow(hs, np.zeros(1, dtype=np.int64), rest.x[None],
                   np.concatenate([np.zeros(3), axis])[None], angle * h.length, int(params.steps))
     return float(path.peak[0] * h.length)
+
+
+def equilibria(mesh: trimesh.Trimesh, grasps: list[Any], tip_a: Design, tip_b: Design,
+               params: StabilityParams | None = None,
+               rng: np.random.Generator | int | None = 0) -> list[bool]:
+    """Whether each grasp has a rest pose (module doc, "Settling"): the object sampled once
+    (the same sampling as :func:`pull_test` with the same ``rng``), every grasp settled in one
+    batch; a grasp whose pads cannot close on the object has none."""
+    params = params or StabilityParams()
+    cloud = sample_surface(mesh, params.density, np.random.default_rng(rng))
+    com = centre_of_mass(mesh)
+    held, where = [], []
+    for i, g in enumerate(grasps):
+        try:
+            held.append(hold(cloud, as_grasp(g), tip_a, tip_b, params, None, com))
+            where.append(i)
+        except TipforgeError:
+            continue
+    out = [False] * len(grasps)
+    if held:
+        for i, rest in zip(where, settle(Holds(held)), strict=True):
+            out[i] = rest.equilibrium
+    return out
