@@ -37,6 +37,7 @@ from tipforge.defaults import (
 )
 from tipforge.errors import TipforgeError
 
+
 class _OneLineErrors(TyperGroup):
     """Typer's command group, except that a bad option value or a usage error (click's
     ``UsageError``: a value that does not parse, an unknown option) is one line,
