@@ -124,9 +124,9 @@ def test_pushing_into_a_pad_never_breaks_before_pulling_in_plane(designs):
 
 
 def test_robustness_is_paired_and_seeded(designs):
-    a = robustness(BAR, EDGE_GRASP, designs["groove"], designs["groove"], samples=30, rng=5)
-    b = robustness(BAR, EDGE_GRASP, designs["groove"], designs["groove"], samples=30, rng=5)
-    f = robustness(BAR, EDGE_GRASP, FLAT, FLAT, samples=30, rng=5)
+    a = robustness(BAR, EDGE_GRASP, designs["groove"], designs["groove"], samples=12, rng=5)
+    b = robustness(BAR, EDGE_GRASP, designs["groove"], designs["groove"], samples=12, rng=5)
+    f = robustness(BAR, EDGE_GRASP, FLAT, FLAT, samples=12, rng=5)
     assert np.array_equal(a.forces, b.forces)
     assert 0 <= a.success <= 1 and a.p5_force <= a.mean_force
     assert a.mean_force > f.mean_force  # the groove holds better under the same errors

@@ -53,6 +53,9 @@ JACOBIAN_STEP = 1e-5
 LINE_SEARCH = (1.0, 0.5)
 LEVENBERG = (0.1,)
 TRUST = 0.001
+#: The wider set tried where the first finds no step downhill.
+WIDE_LINE_SEARCH = (0.25, 0.125, 0.0625)
+WIDE_LEVENBERG = (0.001, 0.01, 1.0, 10.0, 100.0)
 #: The first steps of a pull, as fractions of its first full step: the pads' stick is spent and
 #: the far pad unloads within a fraction of a millimetre, where a path followed in whole steps
 #: loses its equilibrium branch.
@@ -60,6 +63,7 @@ LEAD_STEPS = (0.05, 0.15, 0.3, 0.6)
 #: Halvings of a pull step that finds no equilibrium before the object is taken to have left
 #: (3: an eighth of a step, 31 µm at the defaults).
 HALVINGS = 3
+
 
 
 @dataclass(frozen=True)
@@ -190,8 +194,10 @@ class _Newton:
     ``gid[p]``, at poses ``base[p] + basis[p] z[p]``."""
 
     def __init__(self, hs: Holds, gid: np.ndarray, base: FloatArray, basis: FloatArray,
-                 z0: FloatArray, limit: Callable[[FloatArray], FloatArray]) -> None:
+                 z0: FloatArray, limit: Callable[[FloatArray], FloatArray],
+                 wide: bool = False) -> None:
         self.hs, self.gid, self.base, self.basis, self.limit = hs, gid, base, basis, limit
+        self.wide = wide
         self.z = z0.copy()
         every = np.arange(len(z0))
         self.x = self.pose(self.z, every)
@@ -224,8 +230,26 @@ class _Newton:
 
     def step(self, rows: np.ndarray) -> np.ndarray:
         """One Newton iteration of ``rows``: each problem's best trial step where it gains at
-        least ``STALL``; returns which moved."""
-        trials = self.z[rows, None, :] + _steps(self.jacobian(rows), self.res[rows])
+        least ``STALL``, and for those where none does, the wider set of trial steps
+        (``WIDE_LINE_SEARCH``, ``WIDE_LEVENBERG``: a kink of the friction law or an edge under
+        a pad can leave only a short or steepest-descent-like step downhill); returns which
+        moved."""
+        jac = self.jacobian(rows)
+        if self.wide:  # every trial step at once: the best of them all
+            return self._try(rows, jac, np.concatenate([
+                _steps(jac, self.res[rows]),
+                _steps(jac, self.res[rows], WIDE_LINE_SEARCH, WIDE_LEVENBERG)], axis=1))
+        moved = self._try(rows, jac, _steps(jac, self.res[rows]))
+        if (~moved).any():
+            stuck = np.flatnonzero(~moved)
+            moved[stuck] = self._try(rows[stuck], jac[stuck], _steps(
+                jac[stuck], self.res[rows[stuck]], WIDE_LINE_SEARCH, WIDE_LEVENBERG))
+        return moved
+
+    def _try(self, rows: np.ndarray, jac: FloatArray, steps: FloatArray) -> np.ndarray:
+        """Take each problem's best of its trial ``steps`` (p, T, n) where it gains at least
+        ``STALL``; returns which moved."""
+        trials = self.z[rows, None, :] + steps
         count = trials.shape[1]
         xt = np.stack([self.pose(trials[:, t], rows) for t in range(count)], axis=1)
         rt, wt = self.evaluate(xt, rows)
@@ -243,13 +267,16 @@ class _Newton:
 
 
 def solve(hs: Holds, gid: np.ndarray, base: FloatArray, basis: FloatArray, z0: FloatArray,
-          limit: Callable[[FloatArray], FloatArray], tol: float = SETTLE_TOL) -> Solved:
+          limit: Callable[[FloatArray], FloatArray], tol: float = SETTLE_TOL,
+          wide: bool = False) -> Solved:
     """Damped Newton on the wrench across ``basis`` (P, 6, n) at poses ``base + basis z`` of
     grasps ``gid`` (P,): z (P, n) with ``basisᵀ W ≈ 0`` (over the grip force, to ``tol``), the
     Jacobian by forward differences at every iterate, every problem's probes and trial steps in
     one batched evaluation each; a problem whose best step stalls stops. ``limit`` clips a
-    pose (K, 6) to the reach."""
-    state = _Newton(hs, gid, base, basis, z0, limit)
+    pose (K, 6) to the reach; ``wide`` tries every trial step at each iterate (the settling:
+    once per grasp, where a wrong turn costs the rest pose), else the wider set only where the
+    first stalls."""
+    state = _Newton(hs, gid, base, basis, z0, limit, wide)
     aim = AIM * tol  # search on past the acceptance, so the result does not rest on it
     alive = state.norm > aim
     for _ in range(NEWTON_ITERATIONS):
@@ -263,18 +290,19 @@ def solve(hs: Holds, gid: np.ndarray, base: FloatArray, basis: FloatArray, z0: F
                   w=state.w)
 
 
-def _steps(jac: FloatArray, res: FloatArray) -> FloatArray:
+def _steps(jac: FloatArray, res: FloatArray, lengths: tuple[float, ...] = LINE_SEARCH,
+           dampings: tuple[float, ...] = LEVENBERG) -> FloatArray:
     """(P, T, n) trial steps from Jacobians (P, n, n) and residuals (P, n): Newton's (its
-    pseudo-inverse, so a direction the pads do not hold moves nothing) at the lengths of
-    ``LINE_SEARCH``, and Levenberg-Marquardt's at dampings ``LEVENBERG`` times the Jacobian's
-    scale (robust where full slip leaves the friction law flat), each within ``TRUST``."""
+    pseudo-inverse, so a direction the pads do not hold moves nothing) at ``lengths``, and
+    Levenberg-Marquardt's at ``dampings`` times the Jacobian's scale (robust where full slip
+    leaves the friction law flat), each within ``TRUST``."""
     newton = -np.einsum("pij,pj->pi", np.linalg.pinv(jac), res)
-    out = [t * newton for t in LINE_SEARCH]
+    out = [t * newton for t in lengths]
     jtj = np.matmul(jac.transpose(0, 2, 1), jac)
     jtr = np.einsum("pji,pj->pi", jac, res)
     size = np.trace(jtj, axis1=1, axis2=2)[:, None, None] / jac.shape[1]
     eye = np.eye(jac.shape[1])[None]
-    for damping in LEVENBERG:
+    for damping in dampings:
         out.append(-np.linalg.solve(jtj + damping * size * eye + 1e-30 * eye,
                                     jtr[..., None])[..., 0])
     steps = np.stack(out, axis=1)
@@ -343,7 +371,7 @@ def settle(hs: Holds) -> list[Settling]:
         z0 = np.concatenate([push[gid], np.zeros((len(gid), 3))], axis=1) * np.tile(
             starts, len(todo))[:, None]
         got = solve(hs, gid, np.zeros((len(gid), 6)), np.repeat(np.eye(6)[None], len(gid),
-                                                                 axis=0), z0, limit)
+                                                                 axis=0), z0, limit, wide=True)
         held = np.all(got.w.loads >= 0.5 * hs.grip_force, axis=1)
         res = np.linalg.norm(residual(hs, got.w), axis=1)
         for i, g in enumerate(gid):

@@ -57,6 +57,9 @@ SLOPE_MAX = 5.0
 #: Least cosine between an element's column and the object's normal in the force law (80°):
 #: the 1 / (n·ẑ) of a contact seen nearly edge-on is capped there.
 COS_MIN = float(np.cos(np.radians(80.0)))
+#: How far below the raster's lowest height the corners off the object fall (5 mm, more than
+#: any pad's advance): an element over a hole or past an edge is out of contact.
+EDGE_FALL = 0.005
 #: Least slope of a column's meeting equation in its Newton steps (a guard, reached only by an
 #: object turned far past the model's reach against its steepest slopes).
 MEET_SLOPE_MIN = 0.05
@@ -84,7 +87,7 @@ def pad_elements(control: bytes, shape: tuple[int, ...], n: int) -> FloatArray:
 @dataclass(frozen=True)
 class Raster:
     """The object's height field under a pad: heights and slopes on a grid of cell ``h``
-    from corner ``origin`` (NaN off the object)."""
+    from corner ``origin`` (NaN off the object), and the facing samples it was made from."""
 
     origin: FloatArray
     h: float
@@ -94,22 +97,39 @@ class Raster:
     #: the facing samples it was made from, in the pad's frame (m, 3)
     points: FloatArray
 
+    def table(self) -> FloatArray:
+        """(cells, 3, 4) per cell (i, j) the bilinear coefficients (a, b, c, d) of height and
+        slopes, ``a + b fx + c fy + d fx fy``: NaN where every corner is off the object; where
+        only some are, those corners fall ``EDGE_FALL`` below the raster's lowest height with
+        no slope, so an element crossing the object's edge (a rim, a hole, a face's border)
+        loses its contact over one cell, not at once (a force that jumps has no equilibrium)."""
+        f = np.stack([self.height, self.slope_x, self.slope_y], axis=-1)      # (nx, ny, 3)
+        off = ~np.isfinite(self.height)
+        floor = (float(np.nanmin(self.height)) if (~off).any() else 0.0) - EDGE_FALL
+        filled = f.copy()
+        filled[off] = (floor, 0.0, 0.0)
+        f00, f10 = filled[:-1, :-1], filled[1:, :-1]
+        f01, f11 = filled[:-1, 1:], filled[1:, 1:]
+        coef = np.stack([f00, f10 - f00, f01 - f00, f11 - f10 - f01 + f00], axis=-1)
+        gone = off[:-1, :-1] & off[1:, :-1] & off[:-1, 1:] & off[1:, 1:]
+        coef[gone] = np.nan
+        return coef.reshape(-1, 3, 4)
+
     def sample(self, xy: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Bilinear height and slopes at (..., 2) points (NaN off the raster)."""
+        """Bilinear height and slopes at (..., 2) points (NaN off the raster), from
+        :meth:`table`."""
         g = (xy - self.origin) / self.h
         g = np.where(np.isfinite(g), g, -1.0)  # undefined points are off the raster
         i0, j0 = np.floor(g[..., 0]).astype(np.int64), np.floor(g[..., 1]).astype(np.int64)
         fx, fy = g[..., 0] - i0, g[..., 1] - j0
         nx, ny = self.height.shape
         ok = (i0 >= 0) & (j0 >= 0) & (i0 < nx - 1) & (j0 < ny - 1)
-        i, j = np.clip(i0, 0, nx - 2), np.clip(j0, 0, ny - 2)
-        w00, w10 = (1 - fx) * (1 - fy), fx * (1 - fy)
-        w01, w11 = (1 - fx) * fy, fx * fy
-        out = []
-        for f in (self.height, self.slope_x, self.slope_y):
-            v = w00 * f[i, j] + w10 * f[i + 1, j] + w01 * f[i, j + 1] + w11 * f[i + 1, j + 1]
-            out.append(np.where(ok, v, np.nan))
-        return out[0], out[1], out[2]
+        cell = np.clip(i0, 0, nx - 2) * (ny - 1) + np.clip(j0, 0, ny - 2)
+        c = self.table()[cell]
+        v = c[..., 0] + c[..., 1] * fx[..., None] + c[..., 2] * fy[..., None] + c[..., 3] * (
+            fx * fy)[..., None]
+        v = np.where(ok[..., None], v, np.nan)
+        return v[..., 0], v[..., 1], v[..., 2]
 
 
 def object_raster(cloud: PointCloud, frame: FloatArray, centre: FloatArray,
@@ -300,7 +320,7 @@ class Grip:
         for p in pads:
             offset.append(int(sum(len(t) for t in tables)))
             shapes.append(p.raster.height.shape)
-            tables.append(_bilinear_table(p.raster))
+            tables.append(p.raster.table())
         self.table = np.concatenate(tables)                                   # (cells, 3, 4)
         self.offset = np.array(offset)[:, None]
         self.nx = np.array([sh[0] for sh in shapes])[:, None]
@@ -381,15 +401,6 @@ def _column_step(z: FloatArray, w: FloatArray, field: FloatArray, lam: FloatArra
     dg = np.maximum(w[..., 2] - field[..., 1] * w[..., 0] - field[..., 2] * w[..., 1],
                     MEET_SLOPE_MIN)
     return lam - (z - field[..., 0]) / dg
-
-
-def _bilinear_table(r: Raster) -> FloatArray:
-    """(cells, 3, 4) per raster cell (i, j) the bilinear coefficients (a, b, c, d) of height and
-    slopes, ``a + b fx + c fy + d fx fy`` (NaN where a corner is off the object)."""
-    f = np.stack([r.height, r.slope_x, r.slope_y], axis=-1)                   # (nx, ny, 3)
-    f00, f10, f01, f11 = f[:-1, :-1], f[1:, :-1], f[:-1, 1:], f[1:, 1:]
-    coef = np.stack([f00, f10 - f00, f01 - f00, f11 - f10 - f01 + f00], axis=-1)
-    return coef.reshape(-1, 3, 4)
 
 
 class Opening:

@@ -109,7 +109,9 @@ class StabilityParams:
         flanks resist from the first tenth of a millimetre, pressed by the object.
     steps: pull steps (0.25 mm each by default, led into by ``LEAD_STEPS``).
     raster: object height-field cell (1 mm, the sampling spacing; bilinear between cells).
-    raster_reach: a cell farther than 2 mm from every sampled point is empty (off the object).
+    raster_reach: a cell farther than 2 mm from every sampled point is empty (off the object):
+        twice the sample spacing, so a face sampled at random has no holes (at 1.5 mm it had:
+        the flat-pad anchors broke), and past an edge the surface falls away within a cell.
     density: object samples per m² around the contacts (defaults.SAMPLING_DENSITY).
     """
 
