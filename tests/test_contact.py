@@ -184,3 +184,26 @@ def test_flat_difference_target_needs_no_query(rng, level):
     bumped = target.copy()
     bumped[7, 2] += 1e-12  # one point off the plane: the query is needed again
     assert DifferenceTarget(bumped).level is None
+
+
+def test_the_grid_search_finds_the_kd_trees_nearest_points():
+    """tipforge.heightgrid against SciPy's cKDTree on a designed fingertip's discretisation:
+    the same nearest z for points near the surface, far above it, and beside the pad."""
+    from scipy.spatial import cKDTree
+
+    from tipforge import bezier
+    from tipforge.fingertip import DEFAULT_RESOLUTION
+    from tipforge.heightgrid import HeightGrid, grid_shape
+
+    gen = np.random.default_rng(4)
+    control = bezier.regular_control(0.02, 0.02)
+    control[:, :, 2] = gen.uniform(-0.008, 0.008, size=control.shape[:2])
+    pts = bezier.discretise(control, DEFAULT_RESOLUTION)
+    shape = grid_shape(pts)
+    assert shape == DEFAULT_RESOLUTION
+    grid = HeightGrid(pts, shape)
+    q = np.column_stack([gen.uniform(-0.015, 0.015, 20000), gen.uniform(-0.015, 0.015, 20000),
+                         gen.uniform(-0.02, 0.02, 20000)])
+    _, nn = cKDTree(pts).query(q)
+    assert np.array_equal(grid.nearest_z(q), pts[nn, 2])
+    assert grid_shape(gen.normal(size=(100, 3))) is None  # not a grid: the KD-tree answers

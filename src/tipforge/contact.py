@@ -275,15 +275,23 @@ class DifferenceTarget:
     """
 
     def __init__(self, points: ArrayLike, leafsize: int = 16) -> None:
+        from tipforge.heightgrid import HeightGrid, grid_shape
+
         self.points = check_points(points, "target points", allow_empty=False)
         self.tree = cKDTree(self.points, leafsize=leafsize)
         z = self.points[:, 2]
         self.level: float | None = float(z[0]) if np.all(z == z[0]) else None
+        shape = grid_shape(self.points) if self.level is None else None
+        #: a fingertip's discretisation is a regular x-y grid: its exact nearest points by
+        #: blocks (tipforge.heightgrid), several times faster than the KD-tree
+        self.grid = None if shape is None else HeightGrid(self.points, shape)
 
     def _nearest_z(self, stacked: FloatArray) -> FloatArray:
         """z of each point's nearest target point (eq. 3's correspondence)."""
         if self.level is not None:
             return np.full(len(stacked), self.level)
+        if self.grid is not None:
+            return self.grid.nearest_z(stacked)
         _, nn = self.tree.query(stacked, workers=query_workers(len(stacked)))
         return np.asarray(self.points[nn, 2])
 

@@ -309,7 +309,9 @@ class ObjectDistance:
         #: one strictly inside a shrunk body is a collision, found without the cells
         tri = rays.vertices[faces]
         extra = [] if probes is None else [np.asarray(probes, dtype=np.float64).reshape(-1, 3)]
-        self.probes = np.concatenate([rays.vertices[used], tri.mean(axis=1), *extra])
+        every = np.concatenate([rays.vertices[used], tri.mean(axis=1), *extra])
+        # a deep collision holds many of them: a spread subset finds it at a bounded cost
+        self.probes = np.ascontiguousarray(every[::max(1, -(-len(every) // PROBE_MAX))])
 
     def box_distance(self, points: FloatArray) -> FloatArray:
         """(n,) float: distance from points to the object's axis-aligned bounding box (a lower
@@ -352,6 +354,10 @@ def _face_cells(halves: FloatArray, cell: float
 #: A probe point must lie this far inside a shrunk box, in every axis, to count as inside it
 #: (far above the rounding of the transform into the box's frame, ~1e-17 m at object scale).
 PROBE_MARGIN = 1e-9
+#: Most probe points an object keeps (every k-th of its vertices and face centroids): a body
+#: deep inside a scan holds hundreds of them, and testing 24 000 per batch of boxes cost more
+#: than the cells it saves.
+PROBE_MAX = 2048
 #: Entries (probe points × box axes) per block of the inside-a-box test.
 PROBE_BLOCK = 2_000_000
 

@@ -295,6 +295,47 @@ def score_screened(m: Matching, level: Level, penalty: FloatArray, free: FreeTes
     return _finish(index, parts, penalty, t, best)
 
 
+#: Candidates the ranking of a grasp centre tests with the gripper at most, in screened order,
+#: looking for one it accepts (the ranking is a coarse estimate; level 1 then searches the
+#: best-ranked centres in full).
+RANK_CHECKS = 64
+
+
+def screened_best(m: Matching, level: Level, penalty: FloatArray, free: FreeTest | None,
+                  counts: dict[str, int]) -> float:
+    """The screening objective of a level's best candidate the ``free`` test accepts (inf when
+    none of the ``RANK_CHECKS`` best-screened is accepted): the screen alone, no exact γ, for
+    ranking grasp centres by a coarse first level."""
+    tips = m.tips[:1] if m.same_tips else m.tips
+    areas = extract_areas(m.cloud, m.tree, level.pairs, level.pointing, m.tip,
+                          screen=partial(screening_z, tips), targets=len(tips))
+    scored = _scored(areas, m.min_points, counts)
+    if len(scored.index) == 0:
+        return float("inf")
+    screen = screen_objectives(m, areas, scored, level, penalty)
+    order = np.lexsort((scored.index, screen))[:RANK_CHECKS]
+    if free is None:
+        return float(screen[order[0]])
+    swapped = _screen_swapped(areas, scored, level)
+    for start in range(0, len(order), FREE_BATCH):
+        chunk = order[start:start + FREE_BATCH]
+        ok = free(scored.index[chunk], swapped[chunk])
+        counts["rejected"] += int((~ok).sum())
+        if ok.any():
+            return float(screen[chunk[int(np.argmax(ok))]])
+    return float("inf")
+
+
+def _screen_swapped(areas: CandidateAreas, scored: _Scored, level: Level) -> np.ndarray:
+    """(n,) bool: by the screen, tip a is cheaper on c2 (the finger swap of eq. 12)."""
+    t = len(level.ts)
+    sa = areas.screen[0].reshape(len(level.pairs), 2, t)
+    sb = areas.screen[-1].reshape(len(level.pairs), 2, t)
+    p, q = scored.index // t, scored.index % t
+    return np.asarray(sa[p, 1, q] / scored.n2 + sb[p, 0, q] / scored.n1
+                      < sa[p, 0, q] / scored.n1 + sb[p, 1, q] / scored.n2)
+
+
 #: The exact method scores candidate areas in BOUND_STRIDE interleaved point subsets; after each
 #: subset, the partial sums bound γ from below and candidates that cannot beat the best are
 #: dropped before the rest of their points are queried. The FIRST_BATCH most promising

@@ -72,7 +72,7 @@ from tipforge.defaults import MIN_AREA_POINTS, MU, SAMPLING_DENSITY
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.gripper import GripperSpec, ObjectDistance, collision_free
-from tipforge.matching import METHODS, Fingertip, Matching, Scores
+from tipforge.matching import METHODS, Fingertip, Matching, Scores, screened_best
 from tipforge.rays import RayScene
 from tipforge.sampling import PointCloud, check_mesh, sample_surface
 
@@ -653,25 +653,25 @@ def _widest_opening(scene: _Scene) -> float:
     return float(g.opening_limits()[1] - sum(scene.standoffs) - 2 * g.base.base_thickness)
 
 
-def _ranked_centres(scene: _Scene, method: str, centres: list[Centre]
-                    ) -> tuple[list[Centre], tuple[Grasp | None, ...]]:
-    """Every centre ranked by its coarse first level (``iter / 2`` samples per range): by the
-    best objective it found, then, among centres where it found nothing, by how many contact
-    pairs passed the feasibility tests (a finer grid may find a grasp the gripper's check
-    accepts there), with the grasp each found."""
+def _ranked_centres(scene: _Scene, centres: list[Centre]) -> list[Centre]:
+    """Every centre ranked by its coarse first level (``iter / 2`` samples per range), on the
+    screening measure alone (:func:`tipforge.matching.screened_best`, for every method, so all
+    methods search the same centres): by the best screened objective of a candidate the
+    gripper's check accepts, then, among centres with none, by how many contact pairs passed
+    the feasibility tests (a finer grid may find a grasp the check accepts there)."""
     p = scene.params
     coarse = max(2, int(np.ceil(p.iterations / 2)))
-    found: list[Grasp | None] = []
-    pairs = []
+    score, pairs = [], []
     for centre in centres:
         counts = _new_counts()
-        result = _run_level(scene, method, centre, _grid(p, (0.0, 0.0, 0.0), 0, coarse), np.inf,
-                            counts)
-        found.append(result.best)
-        pairs.append(counts["feasible_lines"])
-    score = np.array([np.inf if g is None else g.objective for g in found])
-    order = np.lexsort((-np.asarray(pairs), score))
-    return [centres[i] for i in order], tuple(found[i] for i in order)
+        level, _ = _level(scene, centre, *_grid(p, (0.0, 0.0, 0.0), 0, coarse))
+        penalty = p.com_weight * axis_distance(level.pairs, scene.com) ** 2
+        checker = _Collisions(scene, level) if p.gripper is not None else None
+        score.append(screened_best(scene.matching, level, penalty,
+                                   None if checker is None else checker.free, counts))
+        pairs.append(len(level.pairs))
+    order = np.lexsort((-np.asarray(pairs), np.asarray(score)))
+    return [centres[i] for i in order]
 
 
 # --- the plan -------------------------------------------------------------------------------------
@@ -787,8 +787,8 @@ def _centres_searched(scene: _Scene, method: str, centres: ArrayLike | None,
         candidates = [Centre(point=c, frame=scene.frame) for c in points]
         return candidates, [_search(scene, method, [c], counts) for c in candidates]
     candidates = medial_centres(scene, int(params.centres), gen)
-    ranked, coarse = _ranked_centres(scene, method, candidates)
-    found = [_search(scene, method, ranked, counts, coarse)]
+    ranked = _ranked_centres(scene, candidates)
+    found = [_search(scene, method, ranked, counts, (None,) * len(ranked))]
     for round_ in range(1, int(params.widen) + 1):
         if found[-1].best is not None:
             break
