@@ -533,3 +533,23 @@ def test_bad_meshes_and_tips(tips):
     other = flat(TipShape(0.03, 0.02, 0.025))
     with pytest.raises(PlannerError, match="same pad box"):
         plan(trimesh.creation.box(extents=[0.05] * 3), tips["flat"], other)
+
+
+def test_the_compiled_sweep_equals_the_numpy_loop(tips):
+    """tipforge.sweep_kernel against extract_areas' numpy loop on a level of the egg with a
+    designed and a flat tip: the same areas, counts and screening sums."""
+    mesh = benchmark_mesh("egg")
+    scene = P._prepare(mesh, tips["groove"], tips["flat"], SMALL, np.random.default_rng(1),
+                       None)
+    centre = P.Centre(point=scene.com, frame=scene.frame)
+    level, _ = P._level(scene, centre, *P._grid(SMALL, (0.0, 0.0, 0.0), 0, 7))
+    m = scene.matching
+    assert len(level.pairs) > 10
+    args = (m.cloud, m.tree, level.pairs, level.pointing, m.tip)
+    fast = extract_areas(*args, screen=m.screen, targets=2)
+    slow = extract_areas(*args, screen=m.screen, targets=2, compiled=False)
+    assert np.array_equal(fast.inside, slow.inside) and np.array_equal(fast.counts, slow.counts)
+    for a, b in zip(fast.screen, slow.screen, strict=True):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-18)
+    plain = extract_areas(*args)
+    assert np.array_equal(plain.inside, fast.inside) and plain.screen == ()

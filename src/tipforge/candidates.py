@@ -380,6 +380,53 @@ class CandidateAreas:
         return self.rotated(q, lo + np.flatnonzero(self.inside[q, lo:hi]))
 
 
+@dataclass(frozen=True)
+class ScreenTables:
+    """A screening correspondence as arrays the compiled sweep reads: per target its level
+    (flat tips) or its voxel table of heights, on one voxel grid. Calling it screens points as
+    :func:`tipforge.matching.screening_z` does."""
+
+    levels: FloatArray
+    flat: np.ndarray
+    heights: FloatArray
+    half: FloatArray
+    voxel: float
+
+    @property
+    def tables(self) -> ScreenTables:
+        return self
+
+    def __call__(self, x: FloatArray, y: FloatArray, z: FloatArray) -> list[FloatArray]:
+        _, nx, ny, nz = self.heights.shape
+        inv = 1.0 / self.voxel
+        ix = np.clip(((x + self.half[0]) * inv).astype(np.int64), 0, nx - 1)
+        iy = np.clip(((y + self.half[1]) * inv).astype(np.int64), 0, ny - 1)
+        iz = np.clip(((z + self.half[2]) * inv).astype(np.int64), 0, nz - 1)
+        return [np.full(len(x), lv) if f else self.heights[k, ix, iy, iz]
+                for k, (lv, f) in enumerate(zip(self.levels, self.flat, strict=True))]
+
+
+def _swept(x0: FloatArray, y0: FloatArray, z: FloatArray, sizes: np.ndarray,
+           frames: SweepFrames, half: FloatArray, tables: ScreenTables | None
+           ) -> tuple[np.ndarray, np.ndarray, tuple[FloatArray, ...]]:
+    """The compiled sweep (:mod:`tipforge.sweep_kernel`): inside, counts and the screening
+    sums per target."""
+    from tipforge.sweep_kernel import sweep
+
+    if tables is None:
+        levels, flat = np.zeros(0), np.zeros(0, dtype=bool)
+        heights, thalf, voxel = np.zeros((0, 1, 1, 1)), np.ones(3), 1.0
+    else:
+        levels, flat, heights = tables.levels, tables.flat, tables.heights
+        thalf, voxel = tables.half, tables.voxel
+    inside, counts, sums = sweep(x0, y0, z, sizes, np.ascontiguousarray(frames.a),
+                                 np.ascontiguousarray(frames.b),
+                                 np.ascontiguousarray(frames.valid),
+                                 np.asarray(half, dtype=np.float64), levels, flat, heights,
+                                 np.asarray(thalf, dtype=np.float64), float(voxel))
+    return inside, counts, tuple(sums[k] for k in range(len(levels)))
+
+
 def _segment_sums(values: FloatArray, sizes: np.ndarray) -> FloatArray:
     """Sums of consecutive segments of ``values`` with the given sizes (zero for empty ones)."""
     out = np.zeros(len(sizes))
@@ -392,7 +439,7 @@ def _segment_sums(values: FloatArray, sizes: np.ndarray) -> FloatArray:
 
 def extract_areas(cloud: PointCloud, tree: cKDTree, pairs: ContactPairs, pointings: FloatArray,
                   tip: TipShape, facing: bool = True, screen: NearestZ | None = None,
-                  targets: int = 0) -> CandidateAreas:
+                  targets: int = 0, compiled: bool = True) -> CandidateAreas:
     """The contact areas (eq. 1-2) of every pair for every pointing, at once.
 
     Parameters
@@ -405,6 +452,9 @@ def extract_areas(cloud: PointCloud, tree: cKDTree, pairs: ContactPairs, pointin
         :func:`tipforge.contact.extract_area` does by default
     screen, targets : a screening correspondence for ``targets`` targets; with it, the
         squared z-differences of every area are summed in the same pass (``screen``)
+    compiled : sweep the pointings in :mod:`tipforge.sweep_kernel` (default) where ``screen``
+        offers its tables (a :class:`ScreenTables`), else in the numpy loop below (the
+        reference, equal to rounding)
     """
     m = 2 * len(pairs)
     normals = np.empty((m, 3))
@@ -429,6 +479,11 @@ def extract_areas(cloud: PointCloud, tree: cKDTree, pairs: ContactPairs, pointin
     owner = np.repeat(np.arange(m), sizes)
     x0, y0, z = (np.ascontiguousarray(base[:, i]) for i in range(3))
     count = pointings.shape[1] if pointings.ndim == 3 else 0
+    tables = None if screen is None else getattr(screen, "tables", None)
+    if compiled and (screen is None or tables is not None):
+        inside, counts, sums = _swept(x0, y0, z, sizes, frames, half, tables)
+        return CandidateAreas(frames=frames, owner=owner, x0=x0, y0=y0, z=z, inside=inside,
+                              counts=counts, screen=sums)
     n = len(owner)
     inside = np.zeros((count, n), dtype=bool)
     counts = np.zeros((m, count), dtype=np.int64)

@@ -23,12 +23,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
+from functools import cached_property, partial
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from tipforge.candidates import CandidateAreas, Level, extract_areas
+from tipforge.candidates import CandidateAreas, Level, ScreenTables, extract_areas
 from tipforge.checks import FloatArray
 from tipforge.contact import DifferenceTarget, HeightTable, TipShape, difference, extract_area
 from tipforge.errors import ContactAreaError, GeometryError
@@ -62,6 +62,23 @@ class Matching:
     @property
     def same_tips(self) -> bool:
         return bool(np.array_equal(self.tips[0].target.points, self.tips[1].target.points))
+
+    @cached_property
+    def screen(self) -> ScreenTables | Callable[..., list[FloatArray]]:
+        """The screening correspondence of the tips scored (one when both are the same): as
+        tables for the compiled sweep where their voxels agree, else :func:`screening_z`."""
+        tips = self.tips[:1] if self.same_tips else self.tips
+        tables = [t.table for t in tips if t.table is not None]
+        if all(tables[0].same_grid(t) for t in tables[1:]):
+            shape = tuple(tables[0].heights.shape) if tables else (1, 1, 1)
+            return ScreenTables(
+                levels=np.array([t.target.level if t.table is None else 0.0 for t in tips]),
+                flat=np.array([t.table is None for t in tips]),
+                heights=np.stack([np.zeros(shape) if t.table is None else t.table.heights
+                                  for t in tips]),
+                half=tables[0].half if tables else np.ones(3),
+                voxel=float(tables[0].voxel) if tables else 1.0)
+        return partial(screening_z, tips)
 
 
 @dataclass(frozen=True)
@@ -267,7 +284,7 @@ def score_screened(m: Matching, level: Level, penalty: FloatArray, free: FreeTes
     until one is accepted and no further one can come near it."""
     tips = m.tips[:1] if m.same_tips else m.tips
     areas = extract_areas(m.cloud, m.tree, level.pairs, level.pointing, m.tip,
-                          screen=partial(screening_z, tips), targets=len(tips))
+                          screen=m.screen, targets=len(tips))
     scored = _scored(areas, m.min_points, counts)
     best = _Best(free or _all_free, bound)
     if len(scored.index) == 0:
@@ -298,7 +315,7 @@ def score_screened(m: Matching, level: Level, penalty: FloatArray, free: FreeTes
 #: Candidates the ranking of a grasp centre tests with the gripper at most, in screened order,
 #: looking for one it accepts (the ranking is a coarse estimate; level 1 then searches the
 #: best-ranked centres in full).
-RANK_CHECKS = 64
+RANK_CHECKS = 16
 
 
 def screened_best(m: Matching, level: Level, penalty: FloatArray, free: FreeTest | None,
@@ -308,7 +325,7 @@ def screened_best(m: Matching, level: Level, penalty: FloatArray, free: FreeTest
     ranking grasp centres by a coarse first level."""
     tips = m.tips[:1] if m.same_tips else m.tips
     areas = extract_areas(m.cloud, m.tree, level.pairs, level.pointing, m.tip,
-                          screen=partial(screening_z, tips), targets=len(tips))
+                          screen=m.screen, targets=len(tips))
     scored = _scored(areas, m.min_points, counts)
     if len(scored.index) == 0:
         return float("inf")
