@@ -553,3 +553,34 @@ def test_the_compiled_sweep_equals_the_numpy_loop(tips):
         assert np.allclose(a, b, rtol=1e-12, atol=1e-18)
     plain = extract_areas(*args)
     assert np.array_equal(plain.inside, fast.inside) and plain.screen == ()
+
+
+def test_a_refused_best_gives_way_to_the_next_grasp_and_all_refused_is_infeasible(tips):
+    """The planner's accept test (the evaluate stage passes the stability model's rest pose):
+    a best grasp it refuses gives way to the next grasp it accepts, the note says so; refusing
+    every grasp leaves no grasp, and the note says why."""
+    box = trimesh.creation.box(extents=[0.04, 0.05, 0.06])
+    plain = plan(box, tips["flat"], tips["flat"], SMALL, rng=0)
+    first = P._key(plain.best)
+
+    def all_but_the_first(grasps):
+        return [P._key(g) != first for g in grasps]
+
+    r = plan(box, tips["flat"], tips["flat"], SMALL, rng=0, accept=all_but_the_first)
+    assert r.feasible and P._key(r.best) != first
+    assert r.best.objective >= plain.best.objective
+    assert all(P._key(g) != first for g in r.top) and "not held at rest" in r.note
+    none = plan(box, tips["flat"], tips["flat"], SMALL, rng=0,
+                accept=lambda grasps: [False] * len(grasps))
+    assert not none.feasible and "no grasp the pads hold at rest" in none.note
+
+
+def test_the_stability_models_rest_pose_as_the_planners_accept_test(tips):
+    """With tipforge.stability.Holding, the returned grasp is one the model settles."""
+    from tipforge.stability import Holding, StabilityParams, pull_test
+
+    mesh = benchmark_mesh("hex-prism")
+    tip_a, tip_b = tips["groove"], tips["flat"]
+    r = plan(mesh, tip_a, tip_b, SMALL, rng=2, accept=Holding(mesh, tip_a, tip_b, rng=5))
+    assert r.feasible
+    assert pull_test(mesh, r.best, tip_a, tip_b, StabilityParams(), rng=5).equilibrium

@@ -5,7 +5,7 @@ model; each step a function from stored tables to tables, so a Prefect task is o
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,10 +25,10 @@ from tipforge.defaults import (
 )
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
-from tipforge.planner import GraspPlan, PlannerParams, plan
+from tipforge.planner import PlannerParams, plan
 from tipforge.robustness import robustness
 from tipforge.shapes import build_mesh
-from tipforge.stability import StabilityParams, equilibria, pull_test
+from tipforge.stability import Holding, StabilityParams, pull_test
 from tipforge.training import object_seed
 
 
@@ -100,8 +100,11 @@ def plan_tables(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str]
         too_large = _too_large(mesh, params)
         if too_large:
             return _unplanned_tables(obj, pair, params, "too large", too_large, run_id)
-        result = plan(mesh, designs[pair[0]], designs[pair[1]], params.planner, rng=seed)
-        result = holdable(mesh, result, designs[pair[0]], designs[pair[1]], params, seed)
+        tips = (designs[pair[0]], designs[pair[1]])
+        # the planner returns only grasps the stability model holds at rest (one notion of a
+        # holdable grasp), asked of the few it is about to return
+        result = plan(mesh, *tips, params.planner, rng=seed,
+                      accept=Holding(mesh, *tips, params.stability, seed))
     except TipforgeError as exc:
         raise type(exc)(f"object {obj.name!r}, pair {name}: {exc}") from exc
     row = {**store.plan_row(obj.name, name, pair[0], pair[1], result, seed), "run_id": run_id}
@@ -115,39 +118,6 @@ def plan_tables(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str]
                                             store.plan_points_rows(obj.name, name, result)),
             "stability": store.rows_table("stability", stab),
             "robustness": store.rows_table("robustness", rob)}
-
-
-def holdable(mesh: Any, result: GraspPlan, tip_a: Design, tip_b: Design,
-             params: EvaluateParams, seed: int) -> GraspPlan:
-    """The plan as returned: its best grasp and top list keep only grasps the stability model
-    holds at rest (:func:`tipforge.stability.equilibria`, the same sampling as the pull test),
-    the next of the top list taking the place of a best that has none, so the planner's
-    friction-cone test and the model agree on what a holdable grasp is; checked on these few
-    grasps only, so the search's speed is kept. With none left the plan is infeasible, and its
-    note says why."""
-    if result.best is None:
-        return result
-    candidates = sorted({_grasp_key(g): g for g in (*result.top, result.best)}.values(),
-                        key=lambda g: g.objective)
-    ok = equilibria(mesh, candidates, tip_a, tip_b, params.stability, seed)
-    kept = [g for g, held in zip(candidates, ok, strict=True) if held]
-    on_top = {_grasp_key(g) for g in result.top}
-    top = tuple(g for g in kept if _grasp_key(g) in on_top)
-    best = kept[0] if kept else None
-    if best is None:
-        note = (f"no grasp the pads hold at rest: the {len(candidates)} best grasps the search "
-                f"found are each squeezed out under no load (not in equilibrium)")
-    elif _grasp_key(best) != _grasp_key(result.best):
-        note = (f"the search's best grasp is not in equilibrium; the next of its top list "
-                f"that is takes its place ({len(candidates) - len(kept)} of "
-                f"{len(candidates)} dropped)")
-    else:
-        note = result.note
-    return replace(result, best=best, top=top, feasible=best is not None, note=note)
-
-
-def _grasp_key(g: Any) -> tuple[float, ...]:
-    return (*g.c1, *g.c2, *g.pointing)
 
 
 def _too_large(mesh: Any, params: EvaluateParams) -> str:

@@ -44,6 +44,7 @@ Methods (:mod:`tipforge.matching`): ``"screened"`` (default), ``"exact"`` (equal
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 from typing import Any
@@ -332,6 +333,14 @@ class _Scene:
     com: FloatArray
     standoffs: tuple[float, float]
     distance: ObjectDistance | None
+    #: the plan's acceptance test of the grasps it returns (None: none), and those it refused
+    accept: Accept | None = None
+    unheld: list[Grasp] = field(default_factory=list)
+
+
+#: A test of grasps the planner is about to return (True: it may return the grasp): the
+#: evaluate stage passes the stability model's rest pose (tipforge.stability.Holding).
+Accept = Callable[[list["Grasp"]], list[bool]]
 
 
 @lru_cache(maxsize=32)
@@ -363,7 +372,8 @@ def centre_of_mass(mesh: trimesh.Trimesh) -> FloatArray:
 
 
 def _prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: PlannerParams,
-             rng: np.random.Generator, frame: ArrayLike | None) -> _Scene:
+             rng: np.random.Generator, frame: ArrayLike | None,
+             accept: Accept | None = None) -> _Scene:
     check_mesh(mesh)
     a = _check_design(tip_a, "tip_a")
     b = _check_design(tip_b, "tip_b")
@@ -388,7 +398,8 @@ def _prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: Planne
                   params=params, frame=r, com=centre_of_mass(mesh),
                   standoffs=(0.0, 0.0) if g is None else (g.standoff(a), g.standoff(b)),
                   distance=None if g is None else ObjectDistance(
-                      rays, bool(mesh.is_watertight and mesh.is_winding_consistent)))
+                      rays, bool(mesh.is_watertight and mesh.is_winding_consistent)),
+                  accept=accept)
 
 
 # --- contact pairs and their feasibility ---------------------------------------------------------
@@ -723,9 +734,11 @@ def _distinct(scene: _Scene, grasps: list[Grasp], k: int, distance: float
         if not batch:
             break
         alive[batch] = False
-        for j, g in zip(batch, _checked_all(scene, [pool[i] for i in batch]), strict=True):
+        checked = _checked_all(scene, [pool[i] for i in batch])
+        held = _held(scene, checked)
+        for j, g, ok in zip(batch, checked, held, strict=True):
             pool[j] = g
-            if g.collision_free is not False and not (chosen and near[j, chosen].any()):
+            if ok and not (chosen and near[j, chosen].any()):
                 chosen.append(j)
                 alive &= ~near[j]
                 if len(chosen) == k:
@@ -734,6 +747,20 @@ def _distinct(scene: _Scene, grasps: list[Grasp], k: int, distance: float
     # same verdict by construction: tipforge.gripper, "One verdict")
     return tuple(sorted(_with_clearance(scene, [pool[i] for i in chosen]),
                         key=lambda g: g.objective))
+
+
+def _held(scene: _Scene, grasps: list[Grasp]) -> list[bool]:
+    """Which grasps the planner may return: the gripper's check accepts them and, with an
+    ``accept`` test (the stability model's rest pose, passed in by the evaluate stage), so does
+    it; the test is asked only of the few grasps about to be returned, and counted."""
+    ok = [g.collision_free is not False for g in grasps]
+    if scene.accept is None or not any(ok):
+        return ok
+    asked = [g for g, o in zip(grasps, ok, strict=True) if o]
+    verdict = iter(scene.accept(asked))
+    out = [bool(next(verdict)) if o else False for o in ok]
+    scene.unheld.extend(g for g, o, h in zip(grasps, ok, out, strict=True) if o and not h)
+    return out
 
 
 def _with_clearance(scene: _Scene, grasps: list[Grasp]) -> list[Grasp]:
@@ -810,12 +837,19 @@ def widened_grid(iterations: int, round_: int) -> tuple[int, int]:
 
 
 def search_note(params: PlannerParams, best: Grasp | None, rounds: int,
-                counts: list[dict[str, int]], centres: int) -> str:
+                counts: list[dict[str, int]], centres: int, unheld: int = 0) -> str:
     """How the search ended, when that is news (:attr:`GraspPlan.note`): ``rounds`` of
-    widening were needed to find ``best``, or none was found."""
+    widening were needed to find ``best``, grasps the ``accept`` test refused (``unheld``),
+    or why none was found."""
+    refused = (f"; {unheld} better grasps the gripper executes are not held at rest by the "
+               f"pads (the stability model)" if unheld else "")
     if best is not None:
-        return "" if rounds == 0 else (f"found after widening the search ({rounds} of "
-                                       f"{params.widen} rounds)")
+        found = "" if rounds == 0 else (f"found after widening the search ({rounds} of "
+                                        f"{params.widen} rounds)")
+        return (found + refused).lstrip("; ")
+    if unheld:
+        return (f"no grasp the pads hold at rest: the {unheld} best grasps the gripper "
+                f"executes are each squeezed out under no load (the stability model)")
     lines, pairs = counts[0]["lines"], counts[0]["feasible_lines"]
     if pairs == 0:
         return (f"no contact pair passed the feasibility tests (opening, antipodality) on "
@@ -845,11 +879,16 @@ def _merged(found: list[_Search], levels: int
 
 def _final_best(scene: _Scene, best: Grasp | None, top: tuple[Grasp, ...]) -> Grasp | None:
     """The best grasp as returned: the top list's copy of it (its clearance resolved), or it
-    with its clearance resolved now."""
+    with its clearance resolved now; one the ``accept`` test refuses gives way to the best of
+    the top list (which holds only grasps it accepts)."""
     if best is None:
         return None
     same = [g for g in top if _key(g) == _key(best)]
-    return same[0] if same else _with_clearance(scene, [best])[0]
+    if same:
+        return same[0]
+    if not _held(scene, [best])[0]:
+        return top[0] if top else None
+    return _with_clearance(scene, [best])[0]
 
 
 def plan(
@@ -861,6 +900,7 @@ def plan(
     method: str = "screened",
     centres: ArrayLike | None = None,
     search_frame: ArrayLike | None = None,
+    accept: Accept | None = None,
 ) -> GraspPlan:
     """Plan the grasp whose contact areas best match the two fingertips (Algorithm 2, in the
     mode of ``params``).
@@ -876,6 +916,9 @@ def plan(
     centres : (k, 3) float grasp centres to use instead of sampling them (all get the full
         search).
     search_frame : (3, 3) rotation whose axes the spherical angles refer to (default: world).
+    accept : a test of the grasps about to be returned (the best and its top list); a refused
+        best gives way to the next accepted grasp (the evaluate stage passes the stability
+        model's rest pose, so the planner returns no grasp the model cannot hold).
 
     Returns
     -------
@@ -888,14 +931,14 @@ def plan(
     if method not in METHODS:
         raise PlannerError(f"Expected method in {', '.join(map(repr, METHODS))}, got {method!r}")
     gen = np.random.default_rng(rng)
-    scene = _prepare(mesh, tip_a, tip_b, params, gen, search_frame)
+    scene = _prepare(mesh, tip_a, tip_b, params, gen, search_frame, accept)
     counts = [_new_counts() for _ in range(params.levels)]
     candidates, found = _centres_searched(scene, method, centres, gen, counts)
     best, everything, searched = _merged(found, params.levels)
     top = _distinct(scene, everything, params.top_k, params.distinct_distance)
     best = _final_best(scene, best, top)
     widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
-    note = search_note(params, best, widened, counts, len(candidates))
+    note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld))
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),

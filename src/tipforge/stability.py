@@ -325,24 +325,31 @@ def twist_test(mesh: trimesh.Trimesh | PointCloud, grasp: Any, tip_a: Design, ti
     return float(path.peak[0] * h.length)
 
 
-def equilibria(mesh: trimesh.Trimesh, grasps: list[Any], tip_a: Design, tip_b: Design,
-               params: StabilityParams | None = None,
-               rng: np.random.Generator | int | None = 0) -> list[bool]:
-    """Whether each grasp has a rest pose (module doc, "Settling"): the object sampled once
-    (the same sampling as :func:`pull_test` with the same ``rng``), every grasp settled in one
-    batch; a grasp whose pads cannot close on the object has none."""
-    params = params or StabilityParams()
-    cloud = sample_surface(mesh, params.density, np.random.default_rng(rng))
-    com = centre_of_mass(mesh)
-    held, where = [], []
-    for i, g in enumerate(grasps):
-        try:
-            held.append(hold(cloud, as_grasp(g), tip_a, tip_b, params, None, com))
-            where.append(i)
-        except TipforgeError:
-            continue
-    out = [False] * len(grasps)
-    if held:
-        for i, rest in zip(where, settle(Holds(held)), strict=True):
-            out[i] = rest.equilibrium
-    return out
+class Holding:
+    """The stability model's rest pose as a test of grasps (the planner's ``accept``): the
+    object sampled once (the same sampling as :func:`pull_test` with the same ``rng``), each
+    batch of grasps settled together; a grasp whose pads cannot close on the object has no rest
+    pose. Calling it with grasps gives, for each, whether the pads hold it at rest."""
+
+    def __init__(self, mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design,
+                 params: StabilityParams | None = None,
+                 rng: np.random.Generator | int | None = 0) -> None:
+        self.params = params or StabilityParams()
+        self.cloud = sample_surface(mesh, self.params.density, np.random.default_rng(rng))
+        self.com = centre_of_mass(mesh)
+        self.tips = (tip_a, tip_b)
+
+    def __call__(self, grasps: list[Any]) -> list[bool]:
+        held, where = [], []
+        for i, g in enumerate(grasps):
+            try:
+                held.append(hold(self.cloud, as_grasp(g), *self.tips, self.params, None,
+                                 self.com))
+                where.append(i)
+            except TipforgeError:
+                continue
+        out = [False] * len(grasps)
+        if held:
+            for i, rest in zip(where, settle(Holds(held)), strict=True):
+                out[i] = rest.equilibrium
+        return out
