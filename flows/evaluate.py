@@ -32,13 +32,13 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
     jobs = t.jobs.submit(benchmark, fingertips, params).result()
     futures = {t.plan_grasp.submit(fingertips, obj, pair, params, run_id=run.name): (obj, pair)
                for obj, pair in jobs}
-    writes = []
     for done, fut in enumerate(as_completed(list(futures)), start=1):
         obj, pair = futures[fut]
-        write = persist.write_plan.submit(run, obj, pair, fut.result(raise_on_failure=False),
-                                          params, run.name)
-        writes.append(write)
-        progress.step("plans", done, len(futures), write.result())
+        # called, not submitted: the part is written now, in the flow's thread, instead of
+        # queueing behind every plan still waiting for the task runner's workers
+        message = persist.write_plan(run, obj, pair, fut.result(raise_on_failure=False),
+                                     params, run.name)
+        progress.step("plans", done, len(futures), message)
     persist.merge_plans.submit(run, [store.part_key(obj.name, evaluation.pair_name(*pair))
                                      for obj, pair in jobs]).result()
     return r.evaluation_summary.submit(run).result()

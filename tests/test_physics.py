@@ -161,7 +161,7 @@ def test_the_physics_command_checks_a_run(pipeline_run, tmp_path):
     after = runs.read_manifest(run)
     stage = after["stages"][-1]
     assert stage["stage"] == "physics" and stage["status"] == "completed"
-    assert "benchmark" in stage["catalogs"] and stage["parameters"]["physics"]["cells"] == 8
+    assert "benchmark" in stage["catalogs"] and stage["parameters"]["physics"]["elements"] == 10
     # an optional check keeps the run's own outcome (here: failed, by its broken scan)
     assert (after["status"], after["message"]) == (before["status"], before["message"])
     assert "Physics check" in (run / "report.html").read_text()
