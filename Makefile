@@ -46,7 +46,7 @@ test: $(VENV)/.installed-test
 	@scripts/system-deps.sh test
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/pytest -n $(TEST_WORKERS) --dist load
+	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadgroup
 
 # The developer's inner loop: the unit tests, no Prefect server, no external tools.
 quick: $(VENV)/.installed-test
@@ -66,7 +66,7 @@ test-latest: | $(UV)
 	VIRTUAL_ENV=$(CURDIR)/.venv-latest $(UV) pip install --quiet -e '.[test]'
 	$(UV) pip freeze --python .venv-latest | grep -iE \
 		'^(numpy|scipy|trimesh|manifold3d|open3d-cpu|pandas|pyarrow|prefect|mujoco|coacd)==' || true
-	.venv-latest/bin/pytest -n $(TEST_WORKERS) --dist load
+	.venv-latest/bin/pytest -n $(TEST_WORKERS) --dist loadgroup
 
 # A Prefect server for scheduled runs (`tipforge serve`), bound to this machine only; its UI is
 # at http://127.0.0.1:4200. In another shell: export PREFECT_API_URL=http://127.0.0.1:4200/api

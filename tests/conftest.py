@@ -21,8 +21,8 @@ os.environ.setdefault("DO_NOT_TRACK", "1")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
 
 
-#: The suite's budget on this 2-core machine (issue-free rule of the suite: `make test` from a
-#: fresh clone under 15 minutes, install included); tests that take longer than SLOW_TEST_S
+#: The suite's rule on this 2-core machine: `make test` from a fresh clone under 15 minutes,
+#: install included (the pytest part is measured here); tests that take longer than SLOW_TEST_S
 #: belong to the "slow" mark, so `make quick` stays quick.
 SUITE_BUDGET_S = 15 * 60
 SLOW_TEST_S = 10.0
@@ -48,10 +48,27 @@ def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pyte
     if start is not None:
         elapsed = time.monotonic() - start
         terminalreporter.write_line(f"suite: {elapsed:.0f} s of its {SUITE_BUDGET_S} s budget "
-                                    f"(make test, install included)")
+                                    f"(pytest's part of make test)")
     for r in unmarked:
         terminalreporter.write_line(f"suite: {r.nodeid} took {r.duration:.0f} s and is not "
                                     f"marked slow")
+
+
+#: The tests that share the session's pipeline run go to one test worker (``--dist loadgroup``):
+#: a session fixture is built once per worker, and this one is a whole design and evaluation.
+PIPELINE_GROUP = "pipeline-run"
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if "pipeline_run" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group(PIPELINE_GROUP))
+
+
+#: The flow tests' evaluations draw 4 robustness samples, not the pipeline's 24: what they test
+#: is the flow (caching, resuming, runners, servers), not the estimate (tests/test_stability.py).
+FLOW_EVALUATE_ARGS = ("--robustness-samples", "4")
 
 
 @pytest.fixture
@@ -185,7 +202,7 @@ def pipeline_run(prefect_api: dict[str, str],
     (base / "cat" / "broken.stl").write_text("solid nothing\nendsolid nothing\n")
     runs = base / "runs"
     result = CliRunner().invoke(app, ["run", "--runs-root", runs.as_uri(), "--benchmark",
-                                      str(base / "cat" / "small.yaml")])
+                                      str(base / "cat" / "small.yaml"), *FLOW_EVALUATE_ARGS])
     (run,) = list(runs.glob("run-*"))
     return PipelineRun(run_dir=run, runs_root=runs, benchmark=base / "cat" / "small.yaml",
                        output=result.output, exit_code=result.exit_code)

@@ -102,6 +102,7 @@ def test_help_everywhere():
         assert result.exit_code == 0 and "Usage" in result.output
 
 
+@pytest.mark.slow
 def test_core_and_cli_import_without_prefect():
     import subprocess
     import sys

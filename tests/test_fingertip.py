@@ -78,6 +78,7 @@ def test_edge_gives_groove_and_sphere_gives_cap(training):
     assert cap.rms_mm.max() < 0.15
 
 
+@pytest.mark.slow
 def test_order_invariance_and_mirror_symmetry(training):
     areas = training["edge"]
     a = design(areas, TIP)
@@ -109,6 +110,7 @@ def cube_corner(request):
     return box, areas, design(areas, box), least_squares(box, areas)
 
 
+@pytest.mark.slow
 def test_cube_corner_design_is_never_worse_than_the_bounded_fit(cube_corner):
     box, areas, d, fit = cube_corner
     assert d.converged
@@ -293,6 +295,7 @@ def test_exported_files_pass_admesh_and_slice(training, tmp_path):
         assert abs(text.count(";LAYER_CHANGE") - expected) <= 1.5, (path, expected)
 
 
+@pytest.mark.slow
 def test_more_hops_are_never_worse_and_the_same_seed_gives_the_same_design():
     """The design's search budget is a count of basin hops: hop k draws the same perturbation
     whatever the count and the best is kept, so more hops never give a worse design; the same

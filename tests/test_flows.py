@@ -21,7 +21,13 @@ import pytest
 from typer.testing import CliRunner
 
 from reports import summary
-from tests.conftest import EPHEMERAL_PREFECT_HOME, ROOT, PipelineRun, free_port
+from tests.conftest import (
+    EPHEMERAL_PREFECT_HOME,
+    FLOW_EVALUATE_ARGS,
+    ROOT,
+    PipelineRun,
+    free_port,
+)
 from tipforge import designing, evaluation, runs, store
 from tipforge.cli import app
 from tipforge.errors import TipforgeError
@@ -94,7 +100,8 @@ def check_plan_tables(run: Path, jobs: int) -> Any:
 def test_cached_rerun_reuses_every_finished_plan(pipeline_run: PipelineRun):
     first = pipeline_run.run_dir
     again = CliRunner().invoke(app, ["run", "--runs-root", str(pipeline_run.runs_root),
-                                     "--benchmark", str(pipeline_run.benchmark)])
+                                     "--benchmark", str(pipeline_run.benchmark),
+                                     *FLOW_EVALUATE_ARGS])
     assert again.exit_code == 1, again.output  # the broken scan still fails
     (second,) = [r for r in pipeline_run.runs_root.glob("run-*") if r != first]
     a = store.read_table(first, "plans").to_pandas().sort_values(["object", "pair"])
@@ -164,7 +171,8 @@ def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: P
 def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
         pipeline_run: PipelineRun, prefect_api: dict[str, str], tmp_path: Path):
     run = designed_run(pipeline_run, tmp_path)
-    cmd = [TIPFORGE, "evaluate", str(run), "--pair", "I-II", "--seed", "11"]
+    cmd = [TIPFORGE, "evaluate", str(run), "--pair", "I-II", "--seed", "11",
+           *FLOW_EVALUATE_ARGS]
     jobs = 10 * 2  # shipped benchmark × (I-II, flat-flat)
     log = open(tmp_path / "first.log", "w")
     first = subprocess.Popen(cmd, env=prefect_api, stdout=log, stderr=subprocess.STDOUT,
@@ -237,7 +245,8 @@ def test_evaluate_on_a_dask_cluster(pipeline_run: PipelineRun, dask_cluster: Any
     bench.write_text(GOOD_BENCHMARK)
     result = subprocess.run([TIPFORGE, "evaluate", str(run), "--benchmark", str(bench),
                              "--pair", "I-II", "--pair", "II-III", "--seed", "23",
-                             "--runner", "dask", "--dask-address", address],
+                             "--runner", "dask", "--dask-address", address,
+                             *FLOW_EVALUATE_ARGS],
                             env=prefect_api, capture_output=True, text=True, cwd=ROOT,
                             timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -281,7 +290,8 @@ def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, st
             assert [s.schedule.cron for s in deployment.schedules] == ["0 3 * * *"]
             started = subprocess.run(
                 [str(Path(sys.executable).parent / "prefect"), "deployment", "run",
-                 "pipeline/tipforge", "--params", json.dumps({"pairs": ["I-II"]})],
+                 "pipeline/tipforge", "--params", json.dumps({"pairs": ["I-II"],
+                                                            "robustness_samples": 4})],
                 env=prefect_api, capture_output=True, text=True, timeout=120)
             assert started.returncode == 0, started.stdout + started.stderr
             (flow_run_id,) = set(re.findall(r"UUID: ([0-9a-f-]{36})", started.stdout))
@@ -397,7 +407,8 @@ def test_ephemeral_api_run_is_clean_and_offline(pipeline_run: PipelineRun,
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
     result = subprocess.run([TIPFORGE, "run", "--runs-root", str(tmp_path / "runs"),
-                             "--benchmark", str(bench), "--pair", "I-II", "--seed", "5"],
+                             "--benchmark", str(bench), "--pair", "I-II", "--seed", "5",
+                             *FLOW_EVALUATE_ARGS],
                             env=env, capture_output=True, text=True, cwd=ROOT, timeout=900)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output

@@ -3,6 +3,7 @@ from __future__ import annotations
 import csv
 import re
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -449,22 +450,28 @@ def test_the_centre_of_mass_term_prefers_grasps_near_it(tips):
         near.best.cost + PlannerParams().com_weight * near.best.com_distance ** 2)
 
 
+BENCHMARK_OBJECTS = {o.name: o for o in load_catalog(shipped_catalog("benchmark")).objects}
+
+
 @pytest.mark.slow
-def test_every_benchmark_object_gets_a_collision_free_grasp_with_every_pair(pipeline_tips):
+@pytest.mark.parametrize("name", sorted(BENCHMARK_OBJECTS))  # one per object: workers balance
+def test_every_benchmark_object_gets_a_collision_free_grasp_with_every_pair(pipeline_tips, name):
     names = ["I", "II", "III"]
     pairs = [(a, b) for i, a in enumerate(names) for b in names[i:]] + [("flat", "flat")]
     spec = PlannerParams().gripper
     p = PlannerParams(iterations=9)
-    for obj in load_catalog(shipped_catalog("benchmark")).objects:
-        mesh = build_mesh(obj)
-        for a, b in pairs:
-            r = plan(mesh, pipeline_tips[a], pipeline_tips[b], p, rng=0)
-            assert r.feasible, (obj.name, a, b, r.levels)
-            for g in (r.best, *r.top):
-                check_bodies(mesh, g, spec)
+    mesh = build_mesh(BENCHMARK_OBJECTS[name])
+    for a, b in pairs:
+        r = plan(mesh, pipeline_tips[a], pipeline_tips[b], p, rng=0)
+        assert r.feasible, (name, a, b, r.levels)
+        for g in (r.best, *r.top):
+            check_bodies(mesh, g, spec)
 
 
 def shared_meshes() -> list[tuple[str, float]]:
+    """(path under the shared meshes, scale) of each shared mesh; none where they are absent."""
+    if not (SHARED_MESHES / "catalog.csv").is_file():
+        return []
     rows = list(csv.DictReader(open(SHARED_MESHES / "catalog.csv")))
     out = []
     for row in rows:
@@ -478,16 +485,17 @@ def shared_meshes() -> list[tuple[str, float]]:
 
 @pytest.mark.slow
 @needs_shared_meshes
-def test_every_shared_mesh_that_fits_gets_a_collision_free_grasp(pipeline_tips):
+@pytest.mark.parametrize(("path", "scale"), shared_meshes() or [("absent", 1.0)],
+                         ids=lambda v: Path(v).stem if isinstance(v, str) else None)
+def test_every_shared_mesh_that_fits_gets_a_collision_free_grasp(pipeline_tips, path, scale):
     spec = PlannerParams().gripper
     p = PlannerParams(iterations=9)
-    for path, scale in shared_meshes():
-        mesh = trimesh.load(SHARED_MESHES / path, force="mesh")
-        mesh.apply_scale(scale)
-        for a, b in (("flat", "flat"), ("I", "III")):
-            r = plan(mesh, pipeline_tips[a], pipeline_tips[b], p, rng=0)
-            assert r.feasible, (path, a, b, r.levels)
-            check_bodies(mesh, r.best, spec)
+    mesh = trimesh.load(SHARED_MESHES / path, force="mesh")
+    mesh.apply_scale(scale)
+    for a, b in (("flat", "flat"), ("I", "III")):
+        r = plan(mesh, pipeline_tips[a], pipeline_tips[b], p, rng=0)
+        assert r.feasible, (path, a, b, r.levels)
+        check_bodies(mesh, r.best, spec)
 
 
 def test_a_scan_with_a_hole(tips):

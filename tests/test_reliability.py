@@ -50,6 +50,7 @@ def _bounded(args: list[str], cwd: Path, seconds: int = 60, memory: int = 2 << 3
                           timeout=seconds, preexec_fn=limit)
 
 
+@pytest.mark.slow
 def test_yaml_bomb_is_refused_at_once_in_bounded_memory(tmp_path):
     bomb = tmp_path / "bomb.yaml"
     bomb.write_text(YAML_BOMB)
@@ -224,6 +225,7 @@ def test_an_object_wider_than_the_gripper_is_not_planned(tmp_path):
     assert "too large for gripper" in cat_check.output
 
 
+@pytest.mark.slow
 def test_two_processes_building_the_index_never_clash(tmp_path):
     """Two writers of runs/index.html at once, 60 times each: every write lands whole, no
     temporary file is left, and neither process sees an error."""
