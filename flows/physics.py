@@ -43,7 +43,7 @@ def run_physics(run: Path, pairs: list[str] | None) -> dict[str, Any]:
     chosen = sorted({p for _, ps in jobs for p in ps})
     persist.begin_stage.submit(run, "physics", {"pairs": chosen,
                                                 "physics": PhysicsParams().as_dict()},
-                               {"benchmark": benchmark}, None).result()
+                               {"benchmark": benchmark}, None, optional=True).result()
     # an optional check: it records its own stage, not the run's outcome
     (figures, failures), seconds = recorded_steps(run, "physics", physics_steps, run, jobs,
                                                   restore=True)

@@ -875,6 +875,32 @@ def build_index(runs_root: str | Path) -> Path:
     elif len(heads) >= 2:
         parts.append('<p class="missing">Fewer than two runs have a plans table to compare.</p>')
     html = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>tipforge runs</title><style>{STYLE}</style></head><body>"
+            f"{INDEX_GENERATOR}<title>tipforge runs</title><style>{STYLE}</style></head><body>"
             + "\n".join(parts) + "</body></html>\n")
-    return write_text(root / "index.html", html)
+    target = root / "index.html"
+    if not _ours(target):
+        raise ForeignIndexError(f"{target}: exists and was not written by tipforge; the runs index "
+                            f"is not written over it (move it, or keep runs in a directory "
+                            f"of their own)")
+    return write_text(target, html)
+
+
+class ForeignIndexError(TipforgeError):
+    """The runs index's place holds a file tipforge did not write: it is left alone."""
+
+
+#: The mark of a runs index tipforge wrote: one it may write again.
+INDEX_GENERATOR = '<meta name="generator" content="tipforge runs index">'
+
+
+def _ours(index: Path) -> bool:
+    """Whether ``index`` is absent or a runs index tipforge wrote (its generator mark in the
+    first kilobytes; indexes written before the mark are recognised by their title)."""
+    if not index.exists():
+        return True
+    try:
+        with open(index, "rb") as f:
+            head = f.read(4096).decode("utf-8", "replace")
+    except OSError:
+        return False
+    return INDEX_GENERATOR in head or "<title>tipforge runs</title>" in head

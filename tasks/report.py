@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from prefect import task
+from prefect import get_run_logger, task
 from prefect.artifacts import create_link_artifact, create_table_artifact
 from prefect.cache_policies import NO_CACHE
 
@@ -17,9 +17,13 @@ def build_report(run_dir: Path) -> Path:
     """The run's report.html and the runs index beside it."""
     from reports import build_index
     from reports import build_report as build
+    from reports.build import ForeignIndexError
 
     path = build(run_dir)
-    build_index(Path(run_dir).parent)
+    try:
+        build_index(Path(run_dir).parent)
+    except ForeignIndexError as exc:  # the report stands; the other file is kept
+        get_run_logger().warning(f"runs index not written: {exc}")
     return path
 
 

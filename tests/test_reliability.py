@@ -147,6 +147,61 @@ def test_a_run_whose_process_is_gone_reads_as_interrupted(tmp_path):
     assert runs.read_manifest(live)["status"] == "running"
 
 
+def _owned_by_a_gone_process(run: Path) -> None:
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    manifest = runs.read_manifest(run, settle=False)
+    manifest["owner"] = {**manifest["owner"], "pid": gone.pid, "started": 1.0}
+    runs.write_manifest(run, manifest)
+
+
+def test_stage_statuses_are_true_after_a_kill_and_a_resume(tmp_path):
+    run = runs.new_run_dir(tmp_path)
+    runs.begin_stage(run, "design", {}, {})
+    runs.end_stage(run, "design", "completed", final=False)
+    runs.begin_stage(run, "evaluate", {}, {})
+    _owned_by_a_gone_process(run)  # killed while evaluating
+    killed = runs.read_manifest(run)
+    assert killed["status"] == "interrupted"
+    assert [s["status"] for s in killed["stages"]] == ["completed", "interrupted"]
+    runs.begin_stage(run, "evaluate", {}, {})  # the resume
+    runs.end_stage(run, "evaluate", "completed")
+    done = runs.read_manifest(run)
+    assert done["status"] == "completed"
+    assert [(s["stage"], s["status"]) for s in done["stages"]] == [
+        ("design", "completed"), ("evaluate", "interrupted"), ("evaluate", "completed")]
+    # a stage left running by a gone process is settled by the next stage that begins, even
+    # where nothing read the run in between
+    runs.begin_stage(run, "evaluate", {}, {})
+    _owned_by_a_gone_process(run)
+    runs.begin_stage(run, "evaluate", {}, {})
+    runs.end_stage(run, "evaluate", "completed")
+    statuses = [s["status"] for s in runs.read_manifest(run)["stages"]]
+    assert "running" not in statuses and statuses[-2:] == ["interrupted", "completed"]
+
+
+def test_a_killed_optional_check_keeps_the_runs_outcome(tmp_path):
+    """`kill -9` of `tipforge physics` on a completed run: the check's own stage reads
+    interrupted, the run stays completed, and a later check that succeeds keeps it so."""
+    run = runs.new_run_dir(tmp_path)
+    runs.begin_stage(run, "evaluate", {}, {})
+    runs.end_stage(run, "evaluate", "completed")
+    runs.begin_stage(run, "physics", {}, {}, optional=True)
+    _owned_by_a_gone_process(run)
+    after_kill = runs.read_manifest(run)
+    assert after_kill["status"] == "completed"
+    assert after_kill["stages"][-1]["status"] == "interrupted"
+    runs.begin_stage(run, "physics", {}, {}, optional=True)
+    runs.end_stage(run, "physics", "completed", final=False, restore=True)
+    again = runs.read_manifest(run)
+    assert again["status"] == "completed"
+    assert [s["status"] for s in again["stages"]] == ["completed", "interrupted", "completed"]
+    # a non-optional stage killed on the same run does interrupt it
+    runs.begin_stage(run, "evaluate", {}, {})
+    _owned_by_a_gone_process(run)
+    assert runs.read_manifest(run)["status"] == "interrupted"
+
+
 @pytest.mark.slow
 def test_disk_full_is_one_line_and_keeps_what_is_stored(pipeline_run: PipelineRun, tmp_path,
                                                         monkeypatch):
@@ -240,3 +295,109 @@ def test_two_processes_building_the_index_never_clash(tmp_path):
     text = (tmp_path / "index.html").read_text(encoding="utf-8")
     assert text.rstrip().endswith("</html>") and run.name in text
     assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_a_pair_given_twice_is_planned_once():
+    from tipforge.evaluation import evaluate_params
+
+    assert evaluate_params(pairs=["I-I", "flat-flat", "I-I"]).pairs == (
+        ("I", "I"), ("flat", "flat"))
+
+
+def test_a_gripper_file_without_its_name_says_which_key_is_missing(tmp_path):
+    from tipforge.gripper import GripperError, load_gripper
+
+    f = tmp_path / "g.yaml"
+    f.write_text("opening_max: 0.08\n")
+    with pytest.raises(GripperError, match="expected a 'gripper' key naming the gripper, got "
+                                           "keys opening_max"):
+        load_gripper(f)
+
+
+@pytest.mark.parametrize(("field", "value", "expected"), [
+    ("catalog", '"x\\e]0;owned\\a"', "catalog: expected a name without control characters"),
+    ("description", '"fine\\e[31m red"', "description: expected a description without control "
+                                        "characters, got U+001B"),
+    ("name", '"gpj\\u202Eexe"', "expected a name without bidirectional or invisible characters, "
+                              "got U+202E"),
+    ("name", '"box\\u200B"', "got U+200B"),
+])
+def test_escapes_and_hidden_characters_in_a_catalog_are_refused(tmp_path, field, value,
+                                                                expected):
+    top = {"catalog": "c", "description": '"d"', "name": "box"}
+    top[field] = value
+    f = tmp_path / "c.yaml"
+    f.write_text(f"catalog: {top['catalog']}\ndescription: {top['description']}\nobjects:\n"
+                 f"  - name: {top['name']}\n    shape: {{type: box, extents: [0.04, 0.04, "
+                 f"0.04]}}\n")
+    result = CliRunner().invoke(app, ["catalog", "check", str(f)])
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], result.output
+    assert "\x1b" not in result.output and "\u202e" not in result.output
+
+
+def test_joiners_that_scripts_need_stay_allowed(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text('catalog: c\ndescription: "two\\nlines"\nobjects:\n  - name: "می\u200cخواهم '
+                 '👩\u200d🔧"\n    shape: {type: box, extents: [0.04, 0.04, 0.04]}\n',
+                 encoding="utf-8")
+    result = CliRunner().invoke(app, ["catalog", "check", str(f)])
+    assert result.exit_code == 0, result.output
+
+
+def test_a_runs_root_that_is_a_file_is_one_line_and_makes_nothing(tmp_path):
+    f = tmp_path / "runs"
+    f.write_text("a file")
+    for root in (str(f), f.as_uri(), str(f / "deeper")):
+        result = runner.invoke(app, ["design", "--runs-root", root])
+        assert result.exit_code == 2, result.output
+        line = _one_line_error(result.output)
+        assert "expected a directory" in line and str(f) in line
+    assert f.read_text() == "a file"
+
+
+def test_the_environment_refusing_a_write_is_one_line(tmp_path, monkeypatch):
+    """A read-only file system or a forbidden place: what and where in one line, exit 1 (as
+    root no permission can be taken away, so the refusal is injected where files are made)."""
+    real = Path.mkdir
+
+    def read_only(self: Path, *args, **kwargs):
+        if "runs" in self.parts:
+            raise OSError(errno.EROFS, "Read-only file system", str(self))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "mkdir", read_only)
+    result = runner.invoke(app, ["design", "--runs-root", str(tmp_path / "runs")])
+    assert result.exit_code == 1, result.output
+    line = _one_line_error(result.output)
+    assert "Read-only file system:" in line and str(tmp_path / "runs") in line
+
+
+def test_export_into_a_file_is_one_line(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "fingertips.parquet").write_bytes(b"")
+    out = tmp_path / "out.stl"
+    out.write_text("keep")
+    result = runner.invoke(app, ["export", str(run), "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    assert "expected a directory, got a file" in _one_line_error(result.output)
+    assert out.read_text() == "keep"
+
+
+def test_a_report_never_writes_over_an_index_it_did_not_write(tmp_path):
+    from reports import build_index
+    from reports.build import ForeignIndexError
+
+    root = tmp_path / "mine"
+    root.mkdir()
+    theirs = root / "index.html"
+    theirs.write_text("<html>the user's own page</html>")
+    with pytest.raises(ForeignIndexError, match="was not written by tipforge"):
+        build_index(root)
+    assert theirs.read_text() == "<html>the user's own page</html>"
+    other = tmp_path / "runs"
+    other.mkdir()
+    first = build_index(other).read_text()
+    assert build_index(other).read_text() == first  # its own index it writes again

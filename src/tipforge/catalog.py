@@ -236,10 +236,19 @@ def _vec3(value: Any, ctx: _Ctx, positive: bool = False, nonzero: bool = False) 
 MAX_NAME_CHARS = 256
 
 
+#: Characters a name may not hold although Unicode calls them format characters: the
+#: bidirectional embeddings, overrides and isolates (U+202A-202E, U+2066-2069: they reorder
+#: what a terminal or a page shows, so "gpj.exe" can read as "exe.jpg") and the invisible
+#: zero-width space, word joiner and byte-order mark (two names that look the same). The
+#: zero-width joiner and non-joiner stay allowed: Persian, Indic scripts and emoji need them.
+HIDDEN_CHARACTERS = frozenset("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069"
+                              "\u200b\u2060\ufeff")
+
+
 def _name(value: Any, ctx: _Ctx) -> str:
-    """An object name: a non-empty string of at most MAX_NAME_CHARS characters, without control
-    characters or line and paragraph separators (they would break one-line messages; format
-    characters such as the zero-width joiner of Persian and emoji are fine), no outer
+    """An object's or a catalog's name: a non-empty string of at most MAX_NAME_CHARS
+    characters, without control characters or line and paragraph separators (they would break
+    one-line messages and can drive a terminal), without ``HIDDEN_CHARACTERS``, no outer
     spaces."""
     name = _text(value, ctx)
     if len(name) > MAX_NAME_CHARS:
@@ -247,9 +256,25 @@ def _name(value: Any, ctx: _Ctx) -> str:
                        f"{len(name)}: {show(name)}")
     if any(unicodedata.category(ch) in ("Cc", "Zl", "Zp") for ch in name):
         raise ctx.fail(f"expected a name without control characters, got {show(name)}")
+    hidden = next((ch for ch in name if ch in HIDDEN_CHARACTERS), None)
+    if hidden is not None:
+        raise ctx.fail(f"expected a name without bidirectional or invisible characters, got "
+                       f"U+{ord(hidden):04X} in {show(name)}")
     if name != name.strip():
         raise ctx.fail(f"expected a name without leading or trailing spaces, got {show(name)}")
     return name
+
+
+def _description(value: Any, ctx: _Ctx) -> str:
+    """A free-text description: any text, several lines allowed, but no other control
+    character (an ANSI or OSC escape would reach the terminal of whoever checks the catalog)."""
+    text = str(value)
+    bad = next((ch for ch in text if unicodedata.category(ch) == "Cc" and ch not in "\n\t"),
+               None)
+    if bad is not None:
+        raise ctx.fail(f"expected a description without control characters, got "
+                       f"U+{ord(bad):04X} in {show(text)}")
+    return text
 
 
 def _text(value: Any, ctx: _Ctx) -> str:
@@ -333,9 +358,9 @@ def _grasp(value: Any, ctx: _Ctx) -> Grasp:
         raise ctx.at("contacts").fail(f"expected a list of contacts, got "
                                       f"{show(contacts)}")
     return Grasp(
-        name=_text(v["name"], ctx.at("name")),
+        name=_name(v["name"], ctx.at("name")),
         contacts=tuple(_contact(c, ctx.at("contacts").at(i)) for i, c in enumerate(contacts)),
-        why=str(v.get("why", "")),
+        why=_description(v.get("why", ""), ctx.at("why")),
     )
 
 
@@ -362,7 +387,8 @@ def _object(value: Any, ctx: _Ctx, base: Path, root: Path) -> CatalogObject:
     if len(set(names)) != len(names):
         raise ctx.at("grasps").fail(f"grasp names must be unique, got {names}")
     return CatalogObject(name=name, shape=shape, mesh=mesh, grasps=grasps,
-                         description=str(v.get("description", "")))
+                         description=_description(v.get("description", ""),
+                                                  ctx.at("description")))
 
 
 def load_catalog(path: str | Path, root: str | Path | None = None) -> Catalog:
@@ -408,9 +434,9 @@ def load_catalog(path: str | Path, root: str | Path | None = None) -> Catalog:
             digest.update(o.mesh.path.read_bytes())
     if gripper is not None:
         digest.update(gripper.read_bytes())
-    return Catalog(name=_text(top["catalog"], ctx.at("catalog")), path=file, objects=objects,
-                   description=str(top.get("description", "")), gripper=gripper,
-                   digest=digest.hexdigest())
+    return Catalog(name=_name(top["catalog"], ctx.at("catalog")), path=file, objects=objects,
+                   description=_description(top.get("description", ""), ctx.at("description")),
+                   gripper=gripper, digest=digest.hexdigest())
 
 
 def shipped_catalog(name: str) -> Path:

@@ -124,6 +124,12 @@ class _Exit(Exception):
         self.code, self.line = code, line
 
 
+#: Errors of the machine the command runs on, said in one line (exit 1) instead of a
+#: traceback: a full disk or quota, a read-only file system, no permission.
+ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES,
+                                errno.EPERM})
+
+
 @contextmanager
 def _command() -> Iterator[None]:
     """The error policy of every command: bad input in one line (exit 2), bugs with their
@@ -139,13 +145,15 @@ def _command() -> Iterator[None]:
     except typer.Exit:
         raise
     except OSError as exc:
-        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+        if exc.errno not in ENVIRONMENT_ERRNOS:
             typer.echo(traceback.format_exc(), err=True, nl=False)
             raise typer.Exit(code=1) from None
-        # not a bug and not bad input: say what filled up; files already stored are intact
-        # (every write is atomic) and the next command finds the run interrupted
-        where = f" writing {exc.filename}" if exc.filename else ""
-        typer.echo(f"tipforge: error: {exc.strerror or 'no space left on device'}{where}",
+        # not a bug and not bad input: the machine's own state (a full disk, a read-only or
+        # forbidden place); files already stored are intact (every write is atomic) and the
+        # next command finds the run interrupted
+        verb = " writing" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else ":"
+        where = f"{verb} {exc.filename}" if exc.filename else ""
+        typer.echo(f"tipforge: error: {exc.strerror or os.strerror(exc.errno or 0)}{where}",
                    err=True)
         raise typer.Exit(code=1) from None
     except Exception:
@@ -486,12 +494,16 @@ def report(
     """Build RUN_DIR/report.html from the run's tables (and the runs index beside it)."""
     with _command():
         from reports import build_index, build_report
+        from reports.build import ForeignIndexError
 
         from tipforge.runs import read_manifest
 
         read_manifest(run_dir)  # a run directory, or a clear error
         path = build_report(run_dir)
-        build_index(run_dir.parent)
+        try:
+            build_index(run_dir.parent)
+        except ForeignIndexError as exc:  # the report stands; the other file is kept
+            typer.echo(f"tipforge: runs index not written: {exc}", err=True)
         typer.echo(f"report: {path}")
 
 
@@ -509,6 +521,8 @@ def export(
         path = run_dir / "fingertips.parquet"
         if not path.is_file():
             raise TipforgeError(f"{run_dir} has no fingertip designs (fingertips.parquet)")
+        if out.exists() and not out.is_dir():
+            raise TipforgeError(f"export --out {out}: expected a directory, got a file")
         for name in fingertip or store.fingertip_names(path):
             row = designing.stored_fingertip(path, name)
             for f in designing.export_printables(out, name, store.design_from_row(row)):

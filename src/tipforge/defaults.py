@@ -101,3 +101,16 @@ PIPELINE_PLANNER_ITERATIONS = 9
 #: of 70 plans within about two minutes here (robustness() itself defaults to 200, for a study
 #: of a few grasps).
 PIPELINE_ROBUSTNESS_SAMPLES = 24
+
+# --- Bounds on work a parameter asks for ------------------------------------------------------
+#: The largest planner iter accepted: a level evaluates about iter² lines × iter pointings
+#: candidates (iter³; the widened rounds up to 8 iter³), so the cost grows as iter³: from the
+#: measured 1.78 s per plan at 24 (docs/benchmarks.md, bench/planner.py) 64 is about 19× that,
+#: half a minute per plan and 2 M candidates in the widest round, well past the knee of the
+#: quality curve (RMS 1.43 mm at 16, 1.40 mm at 24). Past it a plan asks for more memory than a
+#: laptop has (iter = 10⁸ asked for 17.8 PiB), so it is refused before any run starts.
+MAX_PLANNER_ITERATIONS = 64
+#: The largest robustness sample count accepted: each sample is one settle and pull, about
+#: 0.1 s here, so 10 000 is a quarter of an hour per plan, and at that size McNemar's test
+#: resolves differences in holding rate of about 1 %, finer than any a print could show.
+MAX_ROBUSTNESS_SAMPLES = 10_000

@@ -20,6 +20,7 @@ from tipforge.defaults import (
     DEFAULT_SEED,
     DYNAMOMETER_LIMIT,
     K_MAX,
+    MAX_ROBUSTNESS_SAMPLES,
     PIPELINE_PLANNER_ITERATIONS,
     PIPELINE_ROBUSTNESS_SAMPLES,
 )
@@ -55,9 +56,11 @@ class EvaluateParams:
     def __post_init__(self) -> None:
         check_seed(self.seed, "the evaluate seed")
         if isinstance(self.robustness_samples, bool) or not isinstance(
-                self.robustness_samples, int) or self.robustness_samples < 1:
-            raise EvaluationError(f"evaluate: expected robustness_samples ≥ 1, got "
-                                  f"{self.robustness_samples!r}")
+                self.robustness_samples, int) or not (
+                    1 <= self.robustness_samples <= MAX_ROBUSTNESS_SAMPLES):
+            raise EvaluationError(f"evaluate: expected robustness_samples ≥ 1 and ≤ "
+                                  f"{MAX_ROBUSTNESS_SAMPLES} (defaults.MAX_ROBUSTNESS_SAMPLES), "
+                                  f"got {self.robustness_samples!r}")
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "planner": self.planner.as_dict()}
@@ -204,7 +207,8 @@ def evaluate_params(seed: int = DEFAULT_SEED, iterations: int = PIPELINE_PLANNER
             if len(names) != 2 or not all(names):
                 raise EvaluationError(f"evaluate: expected fingertip pairs written A-B (e.g. "
                                       f"I-II, flat-flat), got {show(p)}")
-            parsed.append((names[0], names[1]))
+            if (names[0], names[1]) not in parsed:  # a pair given twice is planned once
+                parsed.append((names[0], names[1]))
     if planner not in PLANNER_MODES:
         raise EvaluationError(f"evaluate: expected planner in {', '.join(PLANNER_MODES)}, got "
                               f"{show(planner)}")

@@ -536,9 +536,12 @@ def load_gripper(path: str | Path) -> GripperSpec:
     if not file.is_file():
         raise GripperError(f"{file}: gripper file does not exist")
     data = safe_yaml(file)
-    if not isinstance(data, dict) or "gripper" not in data:
+    if not isinstance(data, dict):
         raise GripperError(f"{file}: expected a mapping with a 'gripper' name, got "
                            f"{type(data).__name__}")
+    if "gripper" not in data:
+        raise GripperError(f"{file}: expected a 'gripper' key naming the gripper, got keys "
+                           f"{', '.join(map(str, list(data)[:8])) or 'none'}")
     unknown = sorted(set(map(str, data)) - _FIELDS - {"gripper", "base"})
     if unknown:
         raise GripperError(f"{file}: unknown key {unknown[0]!r} (allowed: "

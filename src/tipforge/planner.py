@@ -69,7 +69,7 @@ from tipforge.candidates import (
 )
 from tipforge.checks import FloatArray, check_points
 from tipforge.contact import SCREEN_VOXEL, DifferenceTarget, HeightTable, TipShape
-from tipforge.defaults import MIN_AREA_POINTS, MU, SAMPLING_DENSITY
+from tipforge.defaults import MAX_PLANNER_ITERATIONS, MIN_AREA_POINTS, MU, SAMPLING_DENSITY
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.gripper import GripperSpec, ObjectDistance, collision_free
@@ -191,8 +191,11 @@ class PlannerParams:
         return "paper" if paper else "realistic"
 
     def __post_init__(self) -> None:
-        if int(self.iterations) != self.iterations or self.iterations < 2:
-            raise PlannerError(f"Expected iterations (iter) ≥ 2, got {self.iterations!r}")
+        if int(self.iterations) != self.iterations or not (
+                2 <= self.iterations <= MAX_PLANNER_ITERATIONS):
+            raise PlannerError(f"Expected iterations (iter) ≥ 2 and ≤ {MAX_PLANNER_ITERATIONS} "
+                               f"(defaults.MAX_PLANNER_ITERATIONS: the work grows as iter³), "
+                               f"got {self.iterations!r}")
         if not self.kappa >= 1:
             raise PlannerError(f"Expected kappa (κ) ≥ 1, got {self.kappa!r}")
         if int(self.levels) != self.levels or self.levels < 1:

@@ -12,7 +12,9 @@ report and ``manifest.json``. The manifest is the record a reviewer reads:
 - ``status``: ``running`` while a process works on it (its ``pid`` and ``host`` are recorded),
   then ``completed`` or ``failed`` (``message`` holds the first error); a run whose process is
   gone while it still says ``running`` (killed, or the machine went down) is ``interrupted``,
-  which :func:`read_manifest` finds out and records;
+  which :func:`read_manifest` finds out and records, with every stage that still said
+  ``running``; an optional stage (the physics check) interrupted so leaves the run the outcome
+  it had before it, and a later stage that ends sets the run's status again;
 - ``versions`` of the packages its numbers depend on and the ``git_revision`` of the code.
 
 Every write is atomic (:mod:`tipforge.atomic`).
@@ -139,15 +141,32 @@ def read_manifest(run_dir: str | Path, settle: bool = True) -> dict[str, Any]:
     if (settle and result.get("status") == "running" and owner.get("host") == socket.gethostname()
             and isinstance(owner.get("pid"), int)
             and not _process_alive(owner["pid"], owner.get("started"))):
-        result = {**result, "status": "interrupted", "finished": now(),
-                  "message": result.get("message") or f"the process that ran it (pid "
-                                                      f"{owner['pid']}) is gone"}
+        result = interrupted(result, result.get("message")
+                             or f"the process that ran it (pid {owner['pid']}) is gone")
         try:
             write_manifest(run_dir, result)
             _remove_temporaries(Path(run_dir))
         except OSError:
             pass  # a read-only run root: report it as interrupted all the same
     return result
+
+
+def interrupted(manifest: Mapping[str, Any], message: str) -> dict[str, Any]:
+    """``manifest`` of a run whose process is gone: every stage still ``running`` is
+    ``interrupted`` with ``message``; the run is too, unless the stage that was running is
+    optional (it records its own stage, not the run's outcome), which gives the run back the
+    outcome it had before that stage."""
+    at = now()
+    stages = [{**s, "status": "interrupted", "message": message, "finished": at}
+              if s.get("status") == "running" else s for s in manifest.get("stages", [])]
+    out = {**manifest, "stages": stages}
+    last = stages[-1] if stages else {}
+    before = last.get("run_before") if last.get("optional") else None
+    if isinstance(before, dict) and before.get("status") in ("completed", "failed"):
+        out.update({k: v for k, v in before.items() if v is not None})
+    else:
+        out.update(status="interrupted", finished=at, message=message)
+    return out
 
 
 def _remove_temporaries(run_dir: Path) -> None:
@@ -189,7 +208,11 @@ def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
     from tipforge.store import resolve_root
 
     stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    base = resolve_root(root) / f"{prefix}-{stamp}"
+    where = resolve_root(root)
+    above = next((p for p in (where, *where.parents) if p.exists()), where)
+    if not above.is_dir():
+        raise StoreError(f"runs root {root}: expected a directory, but {above} is a file")
+    base = where / f"{prefix}-{stamp}"
     base.parent.mkdir(parents=True, exist_ok=True)
     k = 0
     while True:
@@ -203,21 +226,24 @@ def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
 
 def begin_stage(run_dir: str | Path, stage: str, parameters: Mapping[str, Any],
                 catalogs: Mapping[str, Any], seed: int | None = None,
-                extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                extra: Mapping[str, Any] | None = None, optional: bool = False
+                ) -> dict[str, Any]:
     """Record that ``stage`` starts in ``run_dir`` (created if missing): the run is
     ``running``, owned by this process, and the stage's parameters, seed and catalogs are
-    appended to its history. Returns the manifest."""
+    appended to its history (an ``optional`` stage, a check, does not decide the run's outcome:
+    killed, it leaves the run as it was). A stage an earlier, gone process left ``running`` is
+    recorded ``interrupted`` first. Returns the manifest."""
     run = Path(run_dir)
     run.mkdir(parents=True, exist_ok=True)
     try:
-        current = read_manifest(run, settle=False)
+        current = read_manifest(run)
     except StoreError:
         current = {"run_id": run.name, "created": now(), "stages": []}
     entry = {"stage": stage, "started": now(), "status": "running", "parameters":
              dict(parameters), "seed": seed, "catalogs": dict(catalogs), "timings_s": {},
              # the run's outcome before this stage, for a stage that must not change it
              "run_before": {k: current.get(k) for k in ("status", "message", "finished")},
-             **(extra or {})}
+             "optional": optional, **(extra or {})}
     parameters_by_stage = {**current.get("parameters", {}), stage: dict(parameters)}
     manifest = {
         **current,
