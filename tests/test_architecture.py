@@ -163,7 +163,8 @@ def test_the_package_installs_and_runs_from_anywhere(tmp_path):
                            env=env, capture_output=True, text=True, timeout=300)
     assert check.returncode == 0, check.stdout + check.stderr
     assert str(target) in check.stdout  # the installed catalogs, not the checkout's
-    run = subprocess.run([sys.executable, "-c", code, "run", "--pair", "flat-flat",
+    # the smallest whole run: what is tested is where the installed command finds its files
+    run = subprocess.run([sys.executable, "-c", code, "run", "--pair", "flat-flat", "--hops", "0",
                           "--iterations", "3", "--robustness-samples", "2", "--runs-root",
                           str(elsewhere / "runs")], cwd=elsewhere, env=env,
                          capture_output=True, text=True, timeout=1200)
