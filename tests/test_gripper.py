@@ -136,7 +136,7 @@ def test_gripper_files(tmp_path):
     for text, message in (("gripper: x\nfinger: 1\n", "unknown key 'finger'"),
                           ("gripper: x\nopening_max: -1\n", "opening_max > 0"),
                           ("gripper: x\nbase: {slot: 1}\n", "base: unknown key 'slot'"),
-                          ("opening_max: 0.1\n", "'gripper' name"),
+                          ("opening_max: 0.1\n", "'gripper' key naming the gripper"),
                           ("gripper: x\nopening_max: &a 0.1\nclearance: *a\n", "aliases"),
                           ("gripper: x\nclearance: 0.01\nclearance: 0.02\n", "duplicate key")):
         f.write_text(text)

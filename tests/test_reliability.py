@@ -401,3 +401,20 @@ def test_a_report_never_writes_over_an_index_it_did_not_write(tmp_path):
     other.mkdir()
     first = build_index(other).read_text()
     assert build_index(other).read_text() == first  # its own index it writes again
+
+
+@pytest.mark.parametrize(("line", "expected"), [
+    ("palm_length: 20.0", "expected palm_length > 0 metres and ≤ 0.5"),
+    ("blade_reach: 1.0e+9", "expected blade_reach > 0 metres and ≤ 0.5"),
+    ("blade_width: " + "9" * 400, "got an integer of 400 digits"),
+    ("clearance: 1.0e9", "got the text '1.0e9' (YAML reads an exponent without a sign as text"),
+    ("opening_max: 97.7", "gripper files are in metres (millimetres?)"),
+])
+def test_implausible_gripper_sizes_are_one_line_before_any_work(tmp_path, line, expected):
+    g = tmp_path / "g.yaml"
+    g.write_text(f"gripper: g\n{line}\n")
+    runs_root = tmp_path / "runs"
+    result = runner.invoke(app, ["run", "--gripper", str(g), "--runs-root", str(runs_root)])
+    assert result.exit_code == 2, result.output
+    assert expected in _one_line_error(result.output)
+    assert not runs_root.exists() or not list(runs_root.iterdir())

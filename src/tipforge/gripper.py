@@ -85,6 +85,35 @@ CELL_START = 0.008
 CLEARANCE_HORIZON = 0.010
 
 
+#: The longest length a gripper file may give, in metres: the widest parallel grippers made
+#: open about 0.3 m (long-stroke industrial jaws), so a larger value is a mistake, most often a
+#: file written in millimetres; past it the collision check's grids would ask for gigabytes.
+MAX_GRIPPER_LENGTH = 0.5
+
+
+def _check_length(gripper: str, name: str, value: Any, strict: bool) -> None:
+    """A gripper length in metres: a finite number, > 0 (``strict``) or ≥ 0, at most
+    ``MAX_GRIPPER_LENGTH``; the message says what arrived and, where it can, why."""
+    where = f"gripper {gripper!r}: expected {name} {'>' if strict else '≥'} 0 metres"
+    if isinstance(value, str):
+        hint = ""
+        try:
+            float(value)
+            hint = " (YAML reads an exponent without a sign as text: write 1.0e+9, not 1.0e9)"
+        except ValueError:
+            pass
+        raise GripperError(f"{where}, got the text {value[:40]!r}{hint}")
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise GripperError(f"{where}, got {type(value).__name__}")
+    if isinstance(value, int) and abs(value) > 10 ** 6:
+        raise GripperError(f"{where}, got an integer of {len(str(abs(value)))} digits")
+    if not np.isfinite(value) or value < 0 or (strict and value == 0):
+        raise GripperError(f"{where}, got {value!r}")
+    if value > MAX_GRIPPER_LENGTH:
+        raise GripperError(f"{where} and ≤ {MAX_GRIPPER_LENGTH} (gripper.MAX_GRIPPER_LENGTH), "
+                           f"got {value!r}: gripper files are in metres (millimetres?)")
+
+
 @dataclass(frozen=True)
 class GripperSpec:
     """A parallel gripper (SI units). Defaults: Baxter's electric parallel gripper with its
@@ -135,16 +164,9 @@ class GripperSpec:
         if not isinstance(self.name, str) or not self.name.strip():
             raise GripperError(f"gripper: expected a non-empty name, got {self.name!r}")
         for f in ("opening_max", "blade_width", "blade_thickness", "blade_reach", "palm_length",
-                  "palm_width", "palm_depth", "tolerance"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
-                    or v <= 0:
-                raise GripperError(f"gripper {self.name!r}: expected {f} > 0 metres, got {v!r}")
-        for f in ("opening_min", "clearance"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
-                    or v < 0:
-                raise GripperError(f"gripper {self.name!r}: expected {f} ≥ 0 metres, got {v!r}")
+                  "palm_width", "palm_depth", "tolerance", "opening_min", "clearance"):
+            _check_length(self.name, f, getattr(self, f),
+                          strict=f not in ("opening_min", "clearance"))
         if not self.opening_min + 2 * self.clearance < self.opening_max:
             raise GripperError(
                 f"gripper {self.name!r}: expected opening_min + 2 × clearance < opening_max, got "
