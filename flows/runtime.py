@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from uuid import UUID
 
-from tipforge.errors import TipforgeError
+from tipforge.errors import EnvironmentFault, TipforgeError
 
 #: Longest wait for the server to record the last task runs; past it the command exits anyway
 #: (the run's own results are already stored).
@@ -77,11 +77,70 @@ def settle(flow_run_id: UUID | None) -> bool:
 
 def check_api_for_workers(runner: str, dask_address: str | None) -> None:
     """An existing Dask cluster's workers cannot reach this command's ephemeral API: they need
-    a Prefect server."""
+    a Prefect server; and a server named in ``PREFECT_API_URL`` must answer as one."""
     if runner == "dask" and dask_address and not os.environ.get("PREFECT_API_URL"):
         raise TipforgeError("--dask-address needs a Prefect server the cluster's workers can "
                             "reach: start one (`make server`) and export PREFECT_API_URL on "
                             "this machine and on the workers")
+    check_api_reachable()
+
+
+#: Longest wait for Prefect's database to be created in a fresh PREFECT_HOME (measured here:
+#: 25-45 s, the longer on a loaded machine).
+DATABASE_MIGRATION_TIMEOUT_S = 900.0
+
+
+def prepare_database() -> None:
+    """Create and migrate the ephemeral server's database before the server starts, where the
+    home has none yet: migrating is the slow part of a first start (25-45 s here), and done
+    inside the server's start-up it ran out of the start-up timeout on a loaded machine. A
+    database the user configured (``PREFECT_API_DATABASE_CONNECTION_URL``) is theirs."""
+    import subprocess
+    import sys
+
+    if os.environ.get("PREFECT_API_DATABASE_CONNECTION_URL"):
+        return
+    home = Path(os.environ.get("PREFECT_HOME") or Path.home() / ".prefect")
+    if (home / "prefect.db").is_file():
+        return
+    print(f"tipforge: creating Prefect's database in {home} (once per PREFECT_HOME)",
+          file=sys.stderr, flush=True)
+    env = {**os.environ, "PREFECT_API_URL": ""}
+    try:
+        done = subprocess.run([sys.executable, "-m", "prefect", "server", "database", "upgrade",
+                               "-y"], env=env, capture_output=True, text=True,
+                              timeout=DATABASE_MIGRATION_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise EnvironmentFault(f"Prefect's database in {home} was not created within "
+                               f"{DATABASE_MIGRATION_TIMEOUT_S:.0f} s") from None
+    if done.returncode != 0:
+        last = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
+        raise EnvironmentFault(f"Prefect's database in {home} could not be created: "
+                               f"{last[0][:200]}")
+
+
+#: How long the named API has to answer its health check before a command starts any work.
+API_HEALTH_TIMEOUT_S = 10.0
+
+
+def check_api_reachable() -> None:
+    """The Prefect API in ``PREFECT_API_URL``, if one is set, answers its health check (GET
+    ``<url>/health`` is ``true``); otherwise one line saying what is there, before any work."""
+    url = os.environ.get("PREFECT_API_URL", "").rstrip("/")
+    if not url:
+        return
+    import httpx
+
+    try:
+        answer = httpx.get(f"{url}/health", timeout=API_HEALTH_TIMEOUT_S)
+        healthy = answer.status_code == 200 and answer.json() is True
+        what = f"HTTP {answer.status_code}" if not healthy else ""
+    except (httpx.HTTPError, ValueError) as exc:
+        healthy, what = False, f"{type(exc).__name__}: {str(exc)[:120] or 'no answer'}"
+    if not healthy:
+        raise TipforgeError(f"PREFECT_API_URL={url}: no Prefect API answers there ({what}); "
+                            f"start the server (`make server`) or unset PREFECT_API_URL to use "
+                            f"an ephemeral one")
 
 
 @contextmanager
@@ -102,8 +161,16 @@ def api_server(runner: str, dask_address: str | None) -> Iterator[None]:
     from prefect.server.api.server import SubprocessASGIServer
     from prefect.settings import PREFECT_API_URL, temporary_settings
 
+    prepare_database()
     server = SubprocessASGIServer()
-    server.start()
+    try:
+        server.start()
+    except RuntimeError as exc:  # Prefect's "Timed out while attempting to connect ..."
+        raise EnvironmentFault(
+            f"Prefect's ephemeral API server did not start ({str(exc)[:160]}); raise "
+            f"PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS (now "
+            f"{os.environ.get('PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS', '?')} s) on a "
+            f"loaded machine, or start a server (`make server`)") from None
     process = server.server_process
     assert process is not None
     from flows import guard as guard_module

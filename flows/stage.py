@@ -31,7 +31,14 @@ def report(run: Path, publish: bool = True) -> Path:
     """The run's report and index rebuilt, its build time recorded, and (with ``publish``) a
     link artifact to it."""
     t0 = time.perf_counter()
-    path = r.build_report.submit(run).result()
+    try:
+        path = r.build_report.submit(run).result()
+    except Exception as exc:
+        # the tables stand, the run's outcome is not "completed" without its report; a disk
+        # that is still full refuses this record too, and the report's own error goes on
+        persist.record_failure.submit(run, f"report: {exc}"[:500]).result(
+            raise_on_failure=False)
+        raise
     persist.record_timing.submit(run, "report", round(time.perf_counter() - t0, 3)).result()
     if publish:
         r.publish_report.submit(path, run.name).result()

@@ -44,6 +44,12 @@ def end_stage(run_dir: Path, stage: str, status: str, message: str,
     return runs.end_stage(run_dir, stage, status, message, timings, final, restore)
 
 
+@task(name="record-failure", **IO)
+def record_failure(run_dir: Path, message: str) -> dict[str, Any]:
+    """Record that the run failed after its stages (its report could not be written)."""
+    return runs.record_failure(run_dir, message)
+
+
 @task(name="record-timing", task_run_name="record-timing-{name}", **IO)
 def record_timing(run_dir: Path, name: str, seconds: float) -> dict[str, Any]:
     """A timing of the run (e.g. the report's build) in its manifest."""

@@ -453,3 +453,36 @@ def test_sigkill_of_the_command_leaves_no_server_behind(pipeline_run: PipelineRu
     assert not alive, [" ".join(p.cmdline()) for p in alive]
     (run,) = list((tmp_path / "runs").glob("run-*"))
     assert runs.read_manifest(run)["status"] == "interrupted"
+
+
+def test_a_report_that_cannot_be_written_fails_the_run(pipeline_run: PipelineRun, tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch):
+    """A full disk while the report is written: the run is not left `completed`; its
+    manifest says the report failed and why, and the error goes on to the command."""
+    import errno
+
+    from prefect import flow
+
+    import reports
+    from flows.stage import report
+
+    run = tmp_path / pipeline_run.run_dir.name
+    shutil.copytree(pipeline_run.run_dir, run)
+    manifest = runs.read_manifest(run, settle=False)
+    runs.write_manifest(run, {**manifest, "status": "completed", "message": ""})
+
+    def full(run_dir: Path) -> Path:
+        raise OSError(errno.ENOSPC, "No space left on device", str(Path(run_dir) / "report.html"))
+
+    monkeypatch.setattr(reports, "build_report", full)
+
+    @flow(name="report-only")
+    def report_only(run_dir: Path) -> Path:
+        return report(run_dir, publish=False)
+
+    with pytest.raises(OSError, match="No space left on device"):
+        report_only(run)
+    after = runs.read_manifest(run)
+    assert after["status"] == "failed"
+    assert after["message"].startswith("report: ") and "No space left on device" in after["message"]
+    assert [s["status"] for s in after["stages"]] == [s["status"] for s in manifest["stages"]]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -213,14 +214,15 @@ def test_disk_full_is_one_line_and_keeps_what_is_stored(pipeline_run: PipelineRu
     def full(self: Path, *args, **kwargs):
         if self.name.endswith(".tmp"):
             real(self, "partial", encoding="utf-8")
-            raise OSError(errno.ENOSPC, "No space left on device", str(self))
+            # as os.write says it: errno and message, no file name
+            raise OSError(errno.ENOSPC, "No space left on device")
         return real(self, *args, **kwargs)
 
     monkeypatch.setattr(Path, "write_text", full)
     result = runner.invoke(app, ["report", str(run)])
     assert result.exit_code == 1
     line = _one_line_error(result.output)
-    assert "No space left on device" in line
+    assert "No space left on device writing " in line and str(run) in line
     assert (run / "report.html").read_bytes() == before
     assert not list(run.rglob("*.tmp")) and not list(tmp_path.glob("*.tmp"))
 
@@ -418,3 +420,57 @@ def test_implausible_gripper_sizes_are_one_line_before_any_work(tmp_path, line, 
     assert result.exit_code == 2, result.output
     assert expected in _one_line_error(result.output)
     assert not runs_root.exists() or not list(runs_root.iterdir())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("what", "command"), [("closed port", "run"), ("not prefect", "serve")])
+def test_an_api_url_with_no_prefect_behind_it_is_one_line_before_any_run(tmp_path, what,
+                                                                         command):
+    """PREFECT_API_URL at a closed port, or at a web server that is not Prefect: `run` and
+    `serve` say so in one line, exit 2, and `run` makes no run directory."""
+    import http.server
+    import threading
+
+    from tests.conftest import free_port
+
+    server = None
+    if what == "closed port":
+        url = f"http://127.0.0.1:{free_port()}/api"
+    else:
+        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                                 http.server.SimpleHTTPRequestHandler)
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        url = f"http://127.0.0.1:{server.server_address[1]}/api"
+    env = {**os.environ, "PREFECT_API_URL": url}
+    try:
+        args = {"run": ["run", "--runs-root", str(tmp_path / "runs")], "serve": ["serve"]}
+        result = subprocess.run([sys.executable, "-m", "tipforge.cli", *args[command]], env=env,
+                                capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert result.returncode == 2, result.stdout + result.stderr
+        line = _one_line_error(result.stdout + result.stderr)
+        assert f"PREFECT_API_URL={url}: no Prefect API answers there" in line
+        assert not (tmp_path / "runs").exists()
+    finally:
+        if server is not None:
+            server.shutdown()
+
+
+@pytest.mark.slow
+def test_the_command_creates_prefects_database_before_it_starts_a_server(tmp_path, monkeypatch):
+    """A fresh PREFECT_HOME: the database is migrated first, outside the server's start-up
+    timeout; a home whose database cannot be made is one line naming it."""
+    from flows.runtime import prepare_database
+    from tipforge.errors import EnvironmentFault
+
+    home = tmp_path / "home"
+    monkeypatch.setenv("PREFECT_HOME", str(home))
+    monkeypatch.delenv("PREFECT_API_DATABASE_CONNECTION_URL", raising=False)
+    prepare_database()
+    made = (home / "prefect.db").stat().st_mtime_ns
+    prepare_database()  # once per home
+    assert (home / "prefect.db").stat().st_mtime_ns == made
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a directory")
+    monkeypatch.setenv("PREFECT_HOME", str(blocked / "home"))
+    with pytest.raises(EnvironmentFault, match="could not be created"):
+        prepare_database()

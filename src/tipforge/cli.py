@@ -35,7 +35,7 @@ from tipforge.defaults import (
     PIPELINE_ROBUSTNESS_SAMPLES,
     SAMPLING_DENSITY,
 )
-from tipforge.errors import TipforgeError
+from tipforge.errors import EnvironmentFault, TipforgeError
 
 
 class _OneLineErrors(TyperGroup):
@@ -76,7 +76,8 @@ PREFECT_DEFAULTS = {
     # nothing leaves the machine
     "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
     "DO_NOT_TRACK": "1",
-    # a fresh ephemeral server needs 24-33 s to create its database here; the default is 20 s
+    # the ephemeral server's start (its database is made beforehand: flows.runtime.
+    # prepare_database); Prefect's default 20 s is short for a loaded 2-core machine
     "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
     # the console shows tipforge's progress; Prefect's INFO lines still reach the API (the UI)
     "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
@@ -144,6 +145,9 @@ def _command() -> Iterator[None]:
         raise typer.Exit(code=2) from None
     except typer.Exit:
         raise
+    except EnvironmentFault as exc:
+        typer.echo(f"tipforge: error: {exc}", err=True)
+        raise typer.Exit(code=1) from None
     except OSError as exc:
         if exc.errno not in ENVIRONMENT_ERRNOS:
             typer.echo(traceback.format_exc(), err=True, nl=False)
@@ -554,7 +558,10 @@ def serve(
             raise TipforgeError("tipforge serve needs a running Prefect server: start one with "
                                 "`make server` and export PREFECT_API_URL=http://127.0.0.1:4200"
                                 "/api")
+        from flows.runtime import check_api_reachable
         from flows.serve import serve_deployments
+
+        check_api_reachable()
 
         root = str(Path(runs_root).resolve()) if "://" not in runs_root else runs_root
         serve_deployments(cron=cron, evaluate_cron=evaluate_cron,

@@ -21,3 +21,8 @@ class CatalogError(TipforgeError):
 
 class StoreError(TipforgeError):
     """A table that does not follow its schema, or a run directory that cannot be written."""
+
+
+class EnvironmentFault(Exception):
+    """The machine the command runs on failed it (a service that does not start, a full
+    disk): not bad input and not a bug; the command line says it in one line, exit 1."""

@@ -289,6 +289,15 @@ def end_stage(run_dir: str | Path, stage: str, status: str, message: str = "",
     return manifest
 
 
+def record_failure(run_dir: str | Path, message: str) -> dict[str, Any]:
+    """The run failed after its stages ended (its report could not be written): ``failed``
+    with ``message``, its stages' records untouched."""
+    current = read_manifest(run_dir, settle=False)
+    manifest = {**current, "status": "failed", "message": message, "finished": now()}
+    write_manifest(run_dir, manifest)
+    return manifest
+
+
 def record_timing(run_dir: str | Path, name: str, seconds: float) -> dict[str, Any]:
     """One more timing of the run (``timings_s[name]``, seconds)."""
     current = read_manifest(run_dir, settle=False)
