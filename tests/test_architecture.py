@@ -98,7 +98,10 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
     (["--hops", "1.5"], "Invalid value for '--hops'"),
     (["--no-such-option"], "No such option: --no-such-option"),
 ])
-def test_bad_options_fail_first_in_one_line_and_leave_no_run(tmp_path, args, message):
+def test_bad_options_fail_first_in_one_line_and_leave_no_run(prefect_api, tmp_path, args,
+                                                            message):
+    """(``prefect_api``: the command imports Prefect in this process, which must happen after
+    the session's server settings are in place.)"""
     (tmp_path / "g.yaml").write_text("gripper: g\n")
     runs = tmp_path / "runs"
     cwd = os.getcwd()

@@ -486,3 +486,46 @@ def test_a_report_that_cannot_be_written_fails_the_run(pipeline_run: PipelineRun
     assert after["status"] == "failed"
     assert after["message"].startswith("report: ") and "No space left on device" in after["message"]
     assert [s["status"] for s in after["stages"]] == [s["status"] for s in manifest["stages"]]
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
+        pipeline_run: PipelineRun, prefect_api: dict[str, str], tmp_path: Path):
+    """SIGINT to the command's process group while it plans (what Ctrl-C in a terminal
+    sends): it exits at once (target 5 s; asserted within 10 on this shared machine) with one
+    line, exit 130, the run and its stage recorded interrupted; the same command resumes."""
+    import psutil
+
+    run = designed_run(pipeline_run, tmp_path)
+    bench = tmp_path / "good.yaml"
+    bench.write_text(GOOD_BENCHMARK)
+    cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
+           "--pair", "II-III", "--seed", "3", *FLOW_EVALUATE_ARGS]
+    first = subprocess.Popen(cmd, env=prefect_api, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=ROOT)
+    deadline = time.monotonic() + 300
+    while len(store.finished_plans(run)) < 1:
+        assert first.poll() is None, first.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    family = psutil.Process(first.pid).children(recursive=True)
+    os.killpg(first.pid, signal.SIGINT)
+    t0 = time.monotonic()
+    out, err = first.communicate(timeout=60)
+    seconds = time.monotonic() - t0
+    print(f"Ctrl-C to exit: {seconds:.2f} s")
+    assert seconds < 10, seconds
+    assert first.returncode == 130, out + err
+    assert "Traceback" not in out + err and "Crash detected" not in out + err
+    assert err.strip().splitlines()[-1].startswith("tipforge: error: stopped by SIGINT"), err
+    assert not [p for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+    manifest = runs.read_manifest(run)
+    assert manifest["status"] == "interrupted"
+    assert manifest["stages"][-1]["status"] == "interrupted"
+    again = subprocess.run(cmd, env=prefect_api, capture_output=True, text=True, cwd=ROOT,
+                           timeout=600)
+    assert again.returncode == 0, again.stdout + again.stderr
+    check_plan_tables(run, 2 * 3)
+    done = runs.read_manifest(run)
+    assert done["status"] == "completed" and "running" not in [
+        s["status"] for s in done["stages"]]

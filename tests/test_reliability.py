@@ -348,7 +348,7 @@ def test_joiners_that_scripts_need_stay_allowed(tmp_path):
     assert result.exit_code == 0, result.output
 
 
-def test_a_runs_root_that_is_a_file_is_one_line_and_makes_nothing(tmp_path):
+def test_a_runs_root_that_is_a_file_is_one_line_and_makes_nothing(prefect_api, tmp_path):
     f = tmp_path / "runs"
     f.write_text("a file")
     for root in (str(f), f.as_uri(), str(f / "deeper")):
@@ -359,7 +359,7 @@ def test_a_runs_root_that_is_a_file_is_one_line_and_makes_nothing(tmp_path):
     assert f.read_text() == "a file"
 
 
-def test_the_environment_refusing_a_write_is_one_line(tmp_path, monkeypatch):
+def test_the_environment_refusing_a_write_is_one_line(prefect_api, tmp_path, monkeypatch):
     """A read-only file system or a forbidden place: what and where in one line, exit 1 (as
     root no permission can be taken away, so the refusal is injected where files are made)."""
     real = Path.mkdir
@@ -412,7 +412,8 @@ def test_a_report_never_writes_over_an_index_it_did_not_write(tmp_path):
     ("clearance: 1.0e9", "got the text '1.0e9' (YAML reads an exponent without a sign as text"),
     ("opening_max: 97.7", "gripper files are in metres (millimetres?)"),
 ])
-def test_implausible_gripper_sizes_are_one_line_before_any_work(tmp_path, line, expected):
+def test_implausible_gripper_sizes_are_one_line_before_any_work(prefect_api, tmp_path, line,
+                                                                 expected):
     g = tmp_path / "g.yaml"
     g.write_text(f"gripper: g\n{line}\n")
     runs_root = tmp_path / "runs"

@@ -16,10 +16,12 @@ from __future__ import annotations
 import errno
 import os
 import shutil
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -202,17 +204,44 @@ def _progress_bars() -> Iterator[Callable[[str, int, int, str], None]]:
         progress.unsubscribe(listener)
 
 
+def _stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
+    """Ctrl-C or SIGTERM while a flow runs: record the run interrupted, say so in one line and
+    exit at once (128 + the signal's number). Plans still running are abandoned, not waited
+    for; every finished one is already in its part file (atomic writes), the API server stops
+    with this process (flows.guard), and running the command again resumes from the cache."""
+    name = signal.Signals(signum).name
+    if run_dir:
+        try:
+            from tipforge.runs import record_interrupted
+
+            record_interrupted(run_dir, f"stopped by {name}")
+        except Exception:  # stopping matters more than the record: the next read settles it
+            pass
+    sys.stdout.flush()
+    sys.stderr.write(f"tipforge: error: stopped by {name}; finished work is kept: run the "
+                     f"command again to resume{f' ({run_dir})' if run_dir else ''}\n")
+    sys.stderr.flush()
+    os._exit(128 + signum)
+
+
 def _run_flow(flow: Any, runner: str, workers: int | None, dask_address: str | None,
               **parameters: Any) -> Any:
     """Run a flow on the chosen task runner (returning its final state) and settle the API
-    before the command exits; the flow's own exception, if it raised one, is raised here."""
+    before the command exits; the flow's own exception, if it raised one, is raised here.
+    Ctrl-C and SIGTERM stop it at once (:func:`_stop_now`)."""
     from flows.runners import task_runner
     from flows.runtime import api_server, settle
 
-    with api_server(runner, dask_address), _progress_bars():
-        state = flow.with_options(task_runner=task_runner(runner, workers, dask_address))(
-            **parameters, return_state=True)
-        settle(getattr(state.state_details, "flow_run_id", None))
+    stop = partial(_stop_now, parameters.get("run_dir"))
+    before = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with api_server(runner, dask_address), _progress_bars():
+            state = flow.with_options(task_runner=task_runner(runner, workers, dask_address))(
+                **parameters, return_state=True)
+            settle(getattr(state.state_details, "flow_run_id", None))
+    finally:  # a caller's own handlers back (the command line called in-process, as in tests)
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
     result = state.result(raise_on_failure=False)
     if isinstance(result, BaseException):
         raise result

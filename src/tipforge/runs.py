@@ -169,6 +169,15 @@ def interrupted(manifest: Mapping[str, Any], message: str) -> dict[str, Any]:
     return out
 
 
+def record_interrupted(run_dir: str | Path, message: str) -> dict[str, Any]:
+    """Record now that the run's process stops (a signal): :func:`interrupted`, written, and
+    the temporary files of its writers removed."""
+    manifest = interrupted(read_manifest(run_dir, settle=False), message)
+    write_manifest(run_dir, manifest)
+    _remove_temporaries(Path(run_dir))
+    return manifest
+
+
 def _remove_temporaries(run_dir: Path) -> None:
     """The temporary files a killed run left (:mod:`tipforge.atomic` names them
     ``.<target>.<random>.tmp``): its process is gone, so nothing writes them any more."""
@@ -239,6 +248,8 @@ def begin_stage(run_dir: str | Path, stage: str, parameters: Mapping[str, Any],
         current = read_manifest(run)
     except StoreError:
         current = {"run_id": run.name, "created": now(), "stages": []}
+    if current.get("status") == "interrupted":  # what its stopped writers left half-written
+        _remove_temporaries(run)
     entry = {"stage": stage, "started": now(), "status": "running", "parameters":
              dict(parameters), "seed": seed, "catalogs": dict(catalogs), "timings_s": {},
              # the run's outcome before this stage, for a stage that must not change it
