@@ -13,7 +13,11 @@ deep) it prints eq. 10 of
 with the ratio default / best random (target: ≤ 1.01 on every case), the spread of the default's
 starts, and the design's time against the fit's. Final line: one JSON object with the figures.
 
-    python bench/fingertip.py [--starts 50] [--quick]
+With ``--hops-curve 0,6,12,24`` it also designs every case at each of those basin-hop counts
+(the same seed) and prints the curve a designer chooses by: hops → worst and median ratio to
+the best random start, and the design's median and longest seconds.
+
+    python bench/fingertip.py [--starts 50] [--quick] [--hops-curve 0,6,12,24]
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from tipforge import bezier
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.clustering import cluster
 from tipforge.contact import TipShape, difference_matrix
+from tipforge.defaults import BASIN_HOPS
 from tipforge.fingertip import design, flat, least_squares, refine
 from tipforge.synthetic import primitive_areas
 from tipforge.training import catalog_areas
@@ -71,12 +76,23 @@ def _best_random(areas: list[np.ndarray], tip: TipShape, starts: int, seed: int
     return best, time.perf_counter() - t0
 
 
+def _at_hops(areas: list[np.ndarray], tip: TipShape, hops: int, best_random: float
+             ) -> dict[str, float]:
+    """The design with ``hops`` basin hops (seed 0): its ratio to the best random start and
+    its seconds."""
+    d = design(areas, tip, hops=hops)
+    return {"ratio": round(d.objective / best_random, 5), "seconds": round(d.seconds, 3)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--starts", type=int, default=50)
     parser.add_argument("--quick", action="store_true",
                         help="a third of the synthetic kinds, boxes 20 and 40 mm only")
+    parser.add_argument("--hops-curve", default="",
+                        help="comma-separated basin-hop counts to design every case with too")
     args = parser.parse_args()
+    curve_hops = [int(h) for h in args.hops_curve.split(",") if h.strip()]
     print(f"{'case':<34} {'design':>9} {'random':>9} {'ratio':>7} {'lsq':>9} {'flat':>9} "
           f"{'spread':>7} {'design s':>8} {'lsq s':>7} {'random s':>8}   (eq. 10, mm²)")
     rows = []
@@ -97,12 +113,26 @@ def main() -> None:
                      "lsq_mm2": fit.objective * 1e6, "flat_mm2": base.objective * 1e6,
                      "start_spread": round(spread, 4), "design_s": round(d.seconds, 3),
                      "random_s": round(rand_s, 3),
-                     "never_worse_than_lsq": d.objective <= fit.objective})
+                     "never_worse_than_lsq": d.objective <= fit.objective,
+                     "curve": {h: _at_hops(areas, tip, h, rand) for h in curve_hops}})
     worst = max(r["ratio"] for r in rows)
     print(f"worst default / best-of-{args.starts}-random ratio {worst:.4f} "
           f"(target ≤ {TARGET}); cases over target: "
           f"{sum(r['ratio'] > TARGET for r in rows)} of {len(rows)}")
+    curve = []
+    for h in curve_hops:
+        ratios = [r["curve"][h]["ratio"] for r in rows]
+        secs = [r["curve"][h]["seconds"] for r in rows]
+        curve.append({"hops": h, "worst_ratio": max(ratios), "median_ratio": float(
+            np.median(ratios)), "within_1pct": sum(x <= TARGET for x in ratios),
+            "median_s": float(np.median(secs)), "max_s": max(secs)})
+        c = curve[-1]
+        print(f"hops {h:>3}{' (default)' if h == BASIN_HOPS else '':<10} worst ratio "
+              f"{c['worst_ratio']:.4f}, median {c['median_ratio']:.4f}, within 1 % on "
+              f"{c['within_1pct']} of {len(rows)}; seconds median {c['median_s']:.2f}, max "
+              f"{c['max_s']:.2f}")
     print(json.dumps({"bench": "fingertip", "starts": args.starts, "worst_ratio": worst,
+                      "hops_curve": curve,
                       "cases_over_target": sum(r["ratio"] > TARGET for r in rows),
                       "all_never_worse_than_lsq": all(r["never_worse_than_lsq"] for r in rows),
                       "cases": rows}))
