@@ -223,19 +223,11 @@ class Pad:
         anchor = np.matmul(self.anchors[None], q_rot.transpose(0, 2, 1)) + t[:, None, :]
         slip = anchor - point
         slip -= np.sum(slip * normal, axis=-1, keepdims=True) * normal
-        off = ~np.isfinite(lam) | ~np.isfinite(normal).all(axis=-1)
-        if off.any():  # off the object: no contact, and nothing undefined in the sums
-            lam, normal = np.where(off, np.nan, lam), np.where(off[..., None], _UP, normal)
-            point = np.where(off[..., None], tip[None], point)
-            slip = np.where(off[..., None], 0.0, slip)
-        cos = np.maximum(normal[..., 2], COS_MIN)
-        return Meeting(delta=-lam, point=point, normal=normal, cos=cos, slip=slip)
+        return _meeting(lam, point, normal, slip, tip[None])
 
     def pressure(self, delta: FloatArray) -> FloatArray:
         """Normal pressure (Pa) of elements pressed ``delta`` (m; ≤ 0 or NaN: none)."""
-        d = np.where(np.isfinite(delta), np.maximum(delta, 0.0), 0.0)
-        soft = np.minimum(d, self.s)
-        return self.k * soft + CORE_STIFFNESS_FACTOR * self.k * (d - soft)
+        return _pressure(delta, self.k, self.s)
 
     def forces(self, m: Meeting, retract: FloatArray, mu: float | FloatArray
                ) -> tuple[FloatArray, FloatArray]:
@@ -366,19 +358,11 @@ class Grip:
         point = self.tips[None] + lam[..., None] * _UP
         slip = np.matmul(self.anchors[None], q_t) + t - point                  # Q A + t - q
         slip -= np.sum(slip * normal, axis=-1, keepdims=True) * normal
-        off = ~np.isfinite(lam) | ~np.isfinite(normal).all(axis=-1)
-        if off.any():  # off the object: no contact, and nothing undefined in the sums
-            lam = np.where(off, np.nan, lam)
-            normal = np.where(off[..., None], _UP, normal)
-            point = np.where(off[..., None], self.tips[None], point)
-            slip = np.where(off[..., None], 0.0, slip)
-        cos = np.maximum(normal[..., 2], COS_MIN)
-        return Meeting(delta=-lam, point=point, normal=normal, cos=cos, slip=slip)
+        return _meeting(lam, point, normal, slip, self.tips[None])
 
     def pressure(self, delta: FloatArray) -> FloatArray:
-        d = np.where(np.isfinite(delta), np.maximum(delta, 0.0), 0.0)
-        soft = np.minimum(d, self.s)
-        return self.k * soft + CORE_STIFFNESS_FACTOR * self.k * (d - soft)
+        """:meth:`Pad.pressure` of both pads' elements."""
+        return _pressure(delta, self.k, self.s)
 
     def forces(self, m: Meeting, retract: FloatArray, mu: float
                ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -392,6 +376,29 @@ class Grip:
         cap = mu * normal_force
         scale = np.where(mag > cap, cap / np.maximum(mag, 1e-300), 1.0) * (load > 0)
         return normal_force[..., None] * m.normal + scale[..., None] * stick, normal_force, load
+
+
+def _meeting(lam: FloatArray, point: FloatArray, normal: FloatArray, slip: FloatArray,
+             tips: FloatArray) -> Meeting:
+    """The columns' :class:`Meeting` from their Newton solution ``lam``; a column off the
+    object (no finite solution or normal) has no contact and nothing undefined in the sums:
+    NaN depth, the pad's own normal, its point at its ``tips``, no slip."""
+    off = ~np.isfinite(lam) | ~np.isfinite(normal).all(axis=-1)
+    if off.any():
+        lam = np.where(off, np.nan, lam)
+        normal = np.where(off[..., None], _UP, normal)
+        point = np.where(off[..., None], tips, point)
+        slip = np.where(off[..., None], 0.0, slip)
+    cos = np.maximum(normal[..., 2], COS_MIN)
+    return Meeting(delta=-lam, point=point, normal=normal, cos=cos, slip=slip)
+
+
+def _pressure(delta: FloatArray, k: float | FloatArray, s: float | FloatArray) -> FloatArray:
+    """Normal pressure (Pa) of elements pressed ``delta`` (m; ≤ 0 or NaN: none): stiffness
+    ``k`` through the soft layer's thickness ``s``, the core's stiffer beyond it."""
+    d = np.where(np.isfinite(delta), np.maximum(delta, 0.0), 0.0)
+    soft = np.minimum(d, s)
+    return k * soft + CORE_STIFFNESS_FACTOR * k * (d - soft)
 
 
 def _column_step(z: FloatArray, w: FloatArray, field: FloatArray, lam: FloatArray

@@ -75,7 +75,7 @@ from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.gripper import GripperSpec, ObjectDistance, collision_free
 from tipforge.matching import METHODS, Fingertip, Matching, Scores, screened_best
 from tipforge.rays import RayScene
-from tipforge.sampling import PointCloud, check_mesh, sample_surface
+from tipforge.sampling import PointCloud, centre_of_mass, check_mesh, sample_surface
 
 CENTRE_MODES = ("centroid", "spread")
 #: Most widening rounds (PlannerParams.widen): there are two kinds of round.
@@ -363,15 +363,6 @@ def _check_design(design: Design, name: str) -> Design:
         raise PlannerError(f"Expected {name} to be a fingertip Design, got {type(design).__name__}")
     bezier.check_control(design.control)
     return design
-
-
-def centre_of_mass(mesh: trimesh.Trimesh) -> FloatArray:
-    """The object's centre of mass at uniform density; where the mesh does not enclose a volume,
-    the area centroid of its surface."""
-    if mesh.is_watertight and mesh.is_winding_consistent and abs(float(mesh.volume)) > 0:
-        return np.asarray(mesh.center_mass, dtype=np.float64)
-    areas = np.asarray(mesh.area_faces, dtype=np.float64)
-    return np.asarray(areas @ np.asarray(mesh.triangles_center) / areas.sum())
 
 
 def _prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: PlannerParams,

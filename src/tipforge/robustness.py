@@ -27,14 +27,13 @@ from tipforge.equilibrium import Hold, Holds
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.frames import random_rotation, rotation_about
-from tipforge.sampling import PointCloud, sample_surface
+from tipforge.sampling import PointCloud, centre_of_mass, sample_surface
 from tipforge.stability import (
     PAPER_ROWS,
     GraspSpec,
     StabilityParams,
     as_grasp,
     break_forces,
-    centre_of_mass,
     hold,
     pull_directions,
 )

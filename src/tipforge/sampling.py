@@ -69,6 +69,15 @@ def check_mesh(mesh: trimesh.Trimesh, name: str = "mesh") -> trimesh.Trimesh:
     return mesh
 
 
+def centre_of_mass(mesh: trimesh.Trimesh) -> FloatArray:
+    """The object's centre of mass at uniform density; where the mesh does not enclose a volume,
+    the area centroid of its surface."""
+    if mesh.is_watertight and mesh.is_winding_consistent and abs(float(mesh.volume)) > 0:
+        return np.asarray(mesh.center_mass, dtype=np.float64)
+    areas = np.asarray(mesh.area_faces, dtype=np.float64)
+    return np.asarray(areas @ np.asarray(mesh.triangles_center) / areas.sum())
+
+
 def sample_surface(
     mesh: trimesh.Trimesh,
     density: float = SAMPLING_DENSITY,

@@ -72,7 +72,7 @@ from tipforge.fingertip import Design
 from tipforge.frames import contact_frame
 from tipforge.pads import Grip, Pad, PadError, object_raster
 from tipforge.printing import BaseSpec
-from tipforge.sampling import PointCloud, check_mesh, sample_surface
+from tipforge.sampling import PointCloud, centre_of_mass, check_mesh, sample_surface
 
 #: The paper's four pull directions (Fig 12) and the two along Y^F.
 DIRECTIONS = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
@@ -239,15 +239,6 @@ def hold(mesh_or_cloud: trimesh.Trimesh | PointCloud, g: GraspSpec, tip_a: Desig
     return Hold(pads=both, com=centre, mu=params.mu if mu is None else float(mu),
                 grip_force=float(params.grip_force), length=float(tip_a.tip.length),
                 grip=Grip(both))
-
-
-def centre_of_mass(mesh: trimesh.Trimesh) -> FloatArray:
-    """The object's centre of mass at uniform density; where the mesh does not enclose a volume,
-    the area centroid of its surface."""
-    if mesh.is_watertight and mesh.is_winding_consistent and abs(float(mesh.volume)) > 0:
-        return np.asarray(mesh.center_mass, dtype=np.float64)
-    areas = np.asarray(mesh.area_faces, dtype=np.float64)
-    return np.asarray(areas @ np.asarray(mesh.triangles_center) / areas.sum())
 
 
 def break_forces(hs: Holds, directions: FloatArray, params: StabilityParams,
