@@ -103,8 +103,7 @@ def prepare_database() -> None:
     home = Path(os.environ.get("PREFECT_HOME") or Path.home() / ".prefect")
     if (home / "prefect.db").is_file():
         return
-    print(f"tipforge: creating Prefect's database in {home} (once per PREFECT_HOME)",
-          file=sys.stderr, flush=True)
+    print(f"  creating Prefect's database in {home} (once per PREFECT_HOME)", flush=True)
     env = {**os.environ, "PREFECT_API_URL": ""}
     try:
         done = subprocess.run([sys.executable, "-m", "prefect", "server", "database", "upgrade",

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import ast
 import os
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -145,7 +144,7 @@ def test_the_package_installs_and_runs_from_anywhere(tmp_path):
     """``pip install .`` (not editable): the wheel holds the shipped catalogs, and the installed
     command finds them from another directory."""
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(wheels), str(ROOT)], check=True, timeout=600)
     (wheel,) = wheels.glob("tipforge-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
@@ -159,16 +158,19 @@ def test_the_package_installs_and_runs_from_anywhere(tmp_path):
     elsewhere.mkdir()
     env = {**os.environ, "PYTHONPATH": str(target), "PREFECT_API_URL": "",
            "PREFECT_HOME": str(EPHEMERAL_PREFECT_HOME)}
-    shutil.copy(ROOT / "catalog" / "benchmark.yaml", elsewhere / "copy.yaml")
+    (elsewhere / "one.yaml").write_text("catalog: one\nobjects:\n  - name: block\n"
+                                        "    shape: {type: box, extents: [0.04, 0.05, 0.06]}\n")
     code = ("import sys; from tipforge.cli import main; sys.argv = ['tipforge', *sys.argv[1:]]; "
             "main()")
     check = subprocess.run([sys.executable, "-c", code, "catalog", "check"], cwd=elsewhere,
                            env=env, capture_output=True, text=True, timeout=300)
     assert check.returncode == 0, check.stdout + check.stderr
     assert str(target) in check.stdout  # the installed catalogs, not the checkout's
-    # the smallest whole run: what is tested is where the installed command finds its files
+    # the smallest whole run (the shipped training catalog, a one-object benchmark): what is
+    # tested is where the installed command finds its files
     run = subprocess.run([sys.executable, "-c", code, "run", "--pair", "flat-flat", "--hops", "0",
-                          "--iterations", "3", "--robustness-samples", "2", "--runs-root",
+                          "--benchmark", "one.yaml", "--iterations", "3",
+                          "--robustness-samples", "2", "--runs-root",
                           str(elsewhere / "runs")], cwd=elsewhere, env=env,
                          capture_output=True, text=True, timeout=1200)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]

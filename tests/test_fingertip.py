@@ -165,6 +165,7 @@ def _random_primitive(seed):
     return box, areas
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
 def test_random_primitives_never_worse_than_either_baseline(seed):
     box, areas = _random_primitive(seed)

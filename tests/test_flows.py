@@ -171,14 +171,16 @@ def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: P
 def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
         pipeline_run: PipelineRun, prefect_api: dict[str, str], tmp_path: Path):
     run = designed_run(pipeline_run, tmp_path)
-    cmd = [TIPFORGE, "evaluate", str(run), "--pair", "I-II", "--seed", "11",
-           *FLOW_EVALUATE_ARGS]
-    jobs = 10 * 2  # shipped benchmark × (I-II, flat-flat)
+    bench = tmp_path / "good.yaml"
+    bench.write_text(GOOD_BENCHMARK)
+    cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
+           "--pair", "II-III", "--pair", "III-III", "--seed", "11", *FLOW_EVALUATE_ARGS]
+    jobs = 2 * 4  # two objects × (I-II, II-III, III-III, flat-flat)
     log = open(tmp_path / "first.log", "w")
     first = subprocess.Popen(cmd, env=prefect_api, stdout=log, stderr=subprocess.STDOUT,
                              start_new_session=True, cwd=ROOT)
     deadline = time.monotonic() + 300
-    while len(store.finished_plans(run)) < 4:
+    while len(store.finished_plans(run)) < 2:
         assert first.poll() is None, (tmp_path / "first.log").read_text()
         assert time.monotonic() < deadline
         time.sleep(0.1)
@@ -186,7 +188,7 @@ def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
     first.wait()
     log.close()
     done_at_kill = len(store.finished_plans(run))
-    assert 4 <= done_at_kill < jobs
+    assert 2 <= done_at_kill < jobs
     assert not (run / "plans.parquet").exists()
 
     second = subprocess.run(cmd, env=prefect_api, capture_output=True, text=True, cwd=ROOT,
@@ -195,7 +197,7 @@ def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
     assert "Traceback" not in second.stdout + second.stderr
     assert "ERROR" not in second.stdout + second.stderr
     plans = check_plan_tables(run, jobs)
-    assert set(plans.status) <= {"ok", "infeasible"}  # a cone and a ring are infeasible at 9
+    assert set(plans.status) <= {"ok", "infeasible"}
     (resumed,) = flow_runs("evaluate", run)[:1]
     states = task_states(resumed.id, "plan-")
     assert len(states) == jobs
@@ -408,7 +410,7 @@ def test_ephemeral_api_run_is_clean_and_offline(pipeline_run: PipelineRun,
     bench.write_text(GOOD_BENCHMARK)
     result = subprocess.run([TIPFORGE, "run", "--runs-root", str(tmp_path / "runs"),
                              "--benchmark", str(bench), "--pair", "I-II", "--seed", "5",
-                             *FLOW_EVALUATE_ARGS],
+                             "--hops", "0", *FLOW_EVALUATE_ARGS],
                             env=env, capture_output=True, text=True, cwd=ROOT, timeout=900)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output

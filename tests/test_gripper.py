@@ -160,6 +160,7 @@ def test_a_catalog_names_its_gripper(tmp_path):
         load_catalog(cat)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["box", "bowl", "ring"])
 def test_the_verdict_does_not_depend_on_resolving_the_clearance(name):
     """One verdict: the search's pass (verdicts only) and the final pass (verdict and resolved

@@ -579,6 +579,8 @@ def design(
     ``start_names``).
     """
     t0 = time.perf_counter()
+    if isinstance(hops, bool) or int(hops) != hops or hops < 0:
+        raise FingertipError(f"Expected hops to be a count ≥ 0, got {hops!r}")
     degree = (int(degree[0]), int(degree[1]))
     problem, order = _problem(areas, tip, degree, resolution, gradient, max_iter, ftol)
     pts = [problem.areas.points[problem.areas.owner == k] for k in range(problem.areas.count)]
@@ -594,16 +596,10 @@ def design(
         evaluations += count
     # the best certified start (a lower uncertified one would make a strict design fail)
     best = min(results, key=lambda r: (not r.converged, r.best.value))
-    gen = np.random.default_rng(rng)
-    if isinstance(hops, bool) or int(hops) != hops or hops < 0:
-        raise FingertipError(f"Expected hops to be a count ≥ 0, got {hops!r}")
-    for k in range(int(hops)):
-        solution, count = _solve(problem, _hop(problem, best.best.z, k, gen))
-        results.append(solution)
-        names.append(f"hop {k + 1}")
-        evaluations += count
-        if solution.best.value < best.best.value and solution.converged:
-            best = solution
+    best, hopped, count = _basin_hops(problem, best, int(hops), np.random.default_rng(rng))
+    results += hopped
+    names += [f"hop {k + 1}" for k in range(len(hopped))]
+    evaluations += count
     chosen = _unspiked(problem, best.best, smooth, fit_eval.value)
     status, converged = best.status, best.converged
     moved = int(np.count_nonzero(chosen.z != best.best.z))
@@ -624,6 +620,21 @@ def design(
         gradient=gradient, lsq_objective=fit_eval.value / (MM * MM),
         start_objectives=tuple(r.best.value / (MM * MM) for r in results),
         start_names=tuple(names))
+
+
+def _basin_hops(problem: _Problem, best: _Solution, hops: int, gen: np.random.Generator
+                ) -> tuple[_Solution, list[_Solution], int]:
+    """``hops`` seeded basin hops from ``best`` (:func:`_hop`: hop k draws the same
+    perturbation whatever the count), each solved; the best certified solution kept. Returns
+    it, every hop's solution and the evaluations they took."""
+    solutions, evaluations = [], 0
+    for k in range(hops):
+        solution, count = _solve(problem, _hop(problem, best.best.z, k, gen))
+        solutions.append(solution)
+        evaluations += count
+        if solution.best.value < best.best.value and solution.converged:
+            best = solution
+    return best, solutions, evaluations
 
 
 def refine(
