@@ -36,14 +36,15 @@ def physics_steps(run: Path, jobs: list[tuple[str, list[str]]]
     return r.physics_agreement.submit(run).result(), failures
 
 
-def run_physics(run: Path, pairs: list[str] | None) -> dict[str, Any]:
+def run_physics(run: Path, pairs: list[str] | None, optional: bool = True) -> dict[str, Any]:
     """The physics stage recorded in the manifest (an optional check: it records its own
-    stage, not the run's outcome); returns the agreement figures."""
+    stage, not the run's outcome; inside a pipeline, whose report is still to come, a stage
+    whose interruption interrupts the run); returns the agreement figures."""
     jobs, benchmark = t.jobs.submit(run, pairs).result()
     chosen = sorted({p for _, ps in jobs for p in ps})
     persist.begin_stage.submit(run, "physics", {"pairs": chosen,
                                                 "physics": PhysicsParams().as_dict()},
-                               {"benchmark": benchmark}, None, optional=True).result()
+                               {"benchmark": benchmark}, None, optional=optional).result()
     # an optional check: it records its own stage, not the run's outcome
     (figures, failures), seconds = recorded_steps(run, "physics", physics_steps, run, jobs,
                                                   restore=True)

@@ -46,7 +46,7 @@ def pipeline(training: str | None = None, benchmark: str | None = None,
                                           "pairs": pairs, "planner": planner,
                                           "gripper": gripper})
     if physics:
-        run_physics(run, None)
+        run_physics(run, None, optional=False)
     path = report(run)
     summary: Any = state.result(raise_on_failure=False)
     result = {**(summary if isinstance(summary, dict) else {}), "run_dir": run,

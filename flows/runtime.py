@@ -94,11 +94,13 @@ def prepare_database() -> None:
     """Create and migrate the ephemeral server's database before the server starts, where the
     home has none yet: migrating is the slow part of a first start (25-45 s here), and done
     inside the server's start-up it ran out of the start-up timeout on a loaded machine. A
-    database the user configured (``PREFECT_API_DATABASE_CONNECTION_URL``) is theirs."""
+    database the user configured (``PREFECT_SERVER_DATABASE_CONNECTION_URL``, or its older
+    name ``PREFECT_API_DATABASE_CONNECTION_URL``) is theirs."""
     import subprocess
     import sys
 
-    if os.environ.get("PREFECT_API_DATABASE_CONNECTION_URL"):
+    if any(os.environ.get(k) for k in ("PREFECT_API_DATABASE_CONNECTION_URL",
+                                       "PREFECT_SERVER_DATABASE_CONNECTION_URL")):
         return
     home = Path(os.environ.get("PREFECT_HOME") or Path.home() / ".prefect")
     if (home / "prefect.db").is_file():
@@ -134,7 +136,7 @@ def check_api_reachable() -> None:
         answer = httpx.get(f"{url}/health", timeout=API_HEALTH_TIMEOUT_S)
         healthy = answer.status_code == 200 and answer.json() is True
         what = f"HTTP {answer.status_code}" if not healthy else ""
-    except (httpx.HTTPError, ValueError) as exc:
+    except (httpx.HTTPError, httpx.InvalidURL, ValueError) as exc:
         healthy, what = False, f"{type(exc).__name__}: {str(exc)[:120] or 'no answer'}"
     if not healthy:
         raise TipforgeError(f"PREFECT_API_URL={url}: no Prefect API answers there ({what}); "
@@ -162,9 +164,12 @@ def api_server(runner: str, dask_address: str | None) -> Iterator[None]:
 
     prepare_database()
     server = SubprocessASGIServer()
+    import httpx
+
     try:
         server.start()
-    except RuntimeError as exc:  # Prefect's "Timed out while attempting to connect ..."
+    except (RuntimeError, httpx.HTTPStatusError) as exc:  # "Timed out while attempting to
+        # connect ...", or its health check's last error status
         raise EnvironmentFault(
             f"Prefect's ephemeral API server did not start ({str(exc)[:160]}); raise "
             f"PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS (now "

@@ -31,7 +31,7 @@ def write_atomic(path: str | Path, write: Callable[[Path], object], mode: int = 
         os.replace(tmp, target)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
-        if exc.filename is None:  # a write's ENOSPC names no file: name the one being written
+        if exc.filename is None and exc.errno is not None:  # a write's ENOSPC names no file
             raise type(exc)(exc.errno, exc.strerror, str(target)) from exc
         raise
     except BaseException:

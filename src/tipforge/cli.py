@@ -205,22 +205,29 @@ def _progress_bars() -> Iterator[Callable[[str, int, int, str], None]]:
 
 
 def _stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
-    """Ctrl-C or SIGTERM while a flow runs: record the run interrupted, say so in one line and
-    exit at once (128 + the signal's number). Plans still running are abandoned, not waited
-    for; every finished one is already in its part file (atomic writes), the API server stops
-    with this process (flows.guard), and running the command again resumes from the cache."""
+    """Ctrl-C while a flow runs: record the run interrupted, say so in one line and exit at
+    once (130). Plans still running are abandoned, not waited for; every finished one is
+    already in its part file (atomic writes), the API server stops with this process
+    (flows.guard), and running the command again resumes from the cache. (SIGTERM stays
+    Prefect's: its flow engine handles it while a flow runs.)"""
     name = signal.Signals(signum).name
+    where = ""
     if run_dir:
         try:
             from tipforge.runs import record_interrupted
 
             record_interrupted(run_dir, f"stopped by {name}")
+            where = f" ({run_dir})"
         except Exception:  # stopping matters more than the record: the next read settles it
             pass
-    sys.stdout.flush()
-    sys.stderr.write(f"tipforge: error: stopped by {name}; finished work is kept: run the "
-                     f"command again to resume{f' ({run_dir})' if run_dir else ''}\n")
-    sys.stderr.flush()
+        _drop_if_unstarted(Path(run_dir))
+        where = where if Path(run_dir).is_dir() else ""
+    try:  # the signal may come inside a write to these very streams
+        sys.stdout.flush()
+    except Exception:
+        pass
+    os.write(2, f"tipforge: error: stopped by {name}; finished work is kept: run the command "
+                f"again to resume{where}\n".encode())
     os._exit(128 + signum)
 
 
@@ -228,12 +235,12 @@ def _run_flow(flow: Any, runner: str, workers: int | None, dask_address: str | N
               **parameters: Any) -> Any:
     """Run a flow on the chosen task runner (returning its final state) and settle the API
     before the command exits; the flow's own exception, if it raised one, is raised here.
-    Ctrl-C and SIGTERM stop it at once (:func:`_stop_now`)."""
+    Ctrl-C stops it at once (:func:`_stop_now`)."""
     from flows.runners import task_runner
     from flows.runtime import api_server, settle
 
     stop = partial(_stop_now, parameters.get("run_dir"))
-    before = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    before = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT,)}
     try:
         with api_server(runner, dask_address), _progress_bars():
             state = flow.with_options(task_runner=task_runner(runner, workers, dask_address))(
@@ -554,8 +561,10 @@ def export(
         path = run_dir / "fingertips.parquet"
         if not path.is_file():
             raise TipforgeError(f"{run_dir} has no fingertip designs (fingertips.parquet)")
-        if out.exists() and not out.is_dir():
-            raise TipforgeError(f"export --out {out}: expected a directory, got a file")
+        above = next((p for p in (out, *out.parents) if p.exists()), out)
+        if not above.is_dir():
+            raise TipforgeError(f"export --out {out}: expected a directory, but {above} is a "
+                                f"file")
         for name in fingertip or store.fingertip_names(path):
             row = designing.stored_fingertip(path, name)
             for f in designing.export_printables(out, name, store.design_from_row(row)):

@@ -170,9 +170,14 @@ def interrupted(manifest: Mapping[str, Any], message: str) -> dict[str, Any]:
 
 
 def record_interrupted(run_dir: str | Path, message: str) -> dict[str, Any]:
-    """Record now that the run's process stops (a signal): :func:`interrupted`, written, and
-    the temporary files of its writers removed."""
-    manifest = interrupted(read_manifest(run_dir, settle=False), message)
+    """Record now that this process stops (a signal) while it runs ``run_dir``:
+    :func:`interrupted`, written, and the temporary files of its writers removed. A run this
+    process is not running (finished, failed, another's) is left as it is."""
+    current = read_manifest(run_dir, settle=False)
+    if current.get("status") != "running" or (current.get("owner") or {}).get(
+            "pid") != os.getpid():
+        return current
+    manifest = interrupted(current, message)
     write_manifest(run_dir, manifest)
     _remove_temporaries(Path(run_dir))
     return manifest
