@@ -382,9 +382,10 @@ def test_export_into_a_file_is_one_line(tmp_path):
     (run / "fingertips.parquet").write_bytes(b"")
     out = tmp_path / "out.stl"
     out.write_text("keep")
-    result = runner.invoke(app, ["export", str(run), "--out", str(out)])
-    assert result.exit_code == 2, result.output
-    assert "expected a directory, got a file" in _one_line_error(result.output)
+    for target in (out, out / "below"):  # the file itself, or a directory to make below it
+        result = runner.invoke(app, ["export", str(run), "--out", str(target)])
+        assert result.exit_code == 2, result.output
+        assert f"expected a directory, but {out} is a file" in _one_line_error(result.output)
     assert out.read_text() == "keep"
 
 
