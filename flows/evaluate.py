@@ -1,6 +1,7 @@
 """The ``evaluate`` flow: one grasp plan per (benchmark object, fingertip pair), the flat pair
 always included, each persisted as soon as it finishes; then the run's plan tables, the
-evaluation recorded in the manifest (catalog, gripper, parameters, timings, outcome) and the
+evaluation recorded in the manifest (catalog, gripper, parameters, timings, outcome), the
+recommendation of which pairs to mount and designs to print (flows.recommend), and the
 report rebuilt, from the command line and a served deployment alike."""
 
 from __future__ import annotations
@@ -13,12 +14,15 @@ from prefect.futures import as_completed
 from prefect.states import Completed, Failed, State
 
 from flows import progress
+from flows.recommend import recommend_steps
 from flows.stage import recorded_steps, report
 from tasks import evaluate as t
 from tasks import persist
 from tasks import report as r
 from tipforge import evaluation, store
+from tipforge.coverage import LoadRule
 from tipforge.defaults import (
+    DEFAULT_MOUNTS,
     DEFAULT_SEED,
     PIPELINE_PLANNER_ITERATIONS,
     PIPELINE_ROBUSTNESS_SAMPLES,
@@ -41,6 +45,8 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
         progress.step("plans", done, len(futures), message)
     persist.merge_plans.submit(run, [store.part_key(obj.name, evaluation.pair_name(*pair))
                                      for obj, pair in jobs]).result()
+    # which pair to mount and which designs to print, under the default load and budgets
+    recommend_steps(run, benchmark, LoadRule(), DEFAULT_MOUNTS, None)
     return r.evaluation_summary.submit(run).result()
 
 

@@ -36,7 +36,7 @@ import plotly.graph_objects as go
 from plotly.offline import get_plotlyjs
 from plotly.subplots import make_subplots
 
-from reports import grasps, render, summary, svg
+from reports import grasps, recommendation, render, summary, svg
 from tipforge import bezier, store
 from tipforge.atomic import write_text
 from tipforge.catalog import load_catalog
@@ -701,6 +701,8 @@ def build_report(run_dir: str | Path) -> Path:
     _dataset(page, run, plans)
     _stability(page, run)
     _physics(page, run)
+    recommendation.section(page, _table_or_none(run, "coverage"),
+                           _table_or_none(run, "recommendation"))
     title = f"tipforge run {run.name}"
     built = datetime.now(UTC).isoformat(timespec="seconds")
     html = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
@@ -713,7 +715,9 @@ def build_report(run_dir: str | Path) -> Path:
             '<a href="#primitives">primitives</a><a href="#fingertips">fingertips</a>'
             '<a href="#planning">planning</a><a href="#dataset">dataset</a>'
             '<a href="#stability">stability</a>'
-            '<a href="../index.html">all runs</a></nav>'
+            + ('<a href="#recommendation">recommendation</a>'
+               if (run / "recommendation.parquet").is_file() else "")
+            + '<a href="../index.html">all runs</a></nav>'
             + "\n".join(page.parts) + f"<script>var TIPFORGE_TEMPLATE = {_template()};"
             f"{RENDER}</script></body></html>\n")
     return write_text(run / "report.html", html)

@@ -147,3 +147,40 @@ def physics_agreement(run_dir: Path) -> dict[str, Any]:
     from tipforge.physics import agreement
 
     return agreement(store.read_table(run_dir, "physics_check").to_pandas())
+
+
+def _names(names: Any, limit: int = 8) -> str:
+    names = list(names)
+    shown = ", ".join(names[:limit])
+    return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def recommendation_lines(run_dir: Path) -> list[str]:
+    """The recommendation asked for (``recommendation`` table, its ``asked`` rows): per
+    question its exact answer beside the greedy one, then one line per chosen pair."""
+    if not (Path(run_dir) / "recommendation.parquet").is_file():
+        return []
+    rows = [r for r in store.read_table(run_dir, "recommendation").to_pylist() if r["asked"]]
+    if not rows:
+        return []
+    lines = [f"every grasp must hold {rows[0]['load_rule']} in every paper direction "
+             f"({', '.join(PAPER_DIRECTIONS)})"]
+    for question in ("mounts", "prints"):
+        exact = next((r for r in rows if r["question"] == question and r["method"] == "exact"),
+                     None)
+        greedy = next((r for r in rows if r["question"] == question
+                       and r["method"] == "greedy"), None)
+        if exact is None or greedy is None:
+            continue
+        budget = (f"mount {exact['mounts']} pair{'s' if exact['mounts'] != 1 else ''}"
+                  if question == "mounts" else
+                  f"print {exact['prints']} design{'s' if exact['prints'] != 1 else ''} "
+                  f"({', '.join(exact['designs']) or 'none: flat only'})")
+        proof = "proven optimal" if exact["optimal"] else "not proven optimal"
+        lines.append(f"{budget}: {exact['covered']} of {exact['objects']} objects held "
+                     f"(exact, {proof}; greedy {greedy['covered']}, gap {exact['gap']})")
+        for pair, holds in zip(exact["pairs"], exact["holds"], strict=True):
+            lines.append(f"  {pair}: holds {holds} object{'s' if holds != 1 else ''}")
+        if exact["uncovered"]:
+            lines.append(f"  not held: {_names(exact['uncovered'])}")
+    return lines

@@ -109,3 +109,9 @@ def write_plan(run_dir: Path, obj: Any, pair: tuple[str, str],
 def merge_plans(run_dir: Path, keys: list[str]) -> Path:
     """The part files of the given (object, pair) keys as the run's plan tables."""
     return store.merge_plans(run_dir, keys)
+
+
+@task(name="write-tables", **IO)
+def write_tables(run_dir: Path, tables: dict[str, pa.Table]) -> dict[str, Path]:
+    """Tables of the run, each written whole (a stage's result once it ends)."""
+    return {name: store.write_table(run_dir, name, t) for name, t in tables.items()}

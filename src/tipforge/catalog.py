@@ -9,6 +9,7 @@ every error names the file, the entry and the key. Layout::
     objects:
       - name: cube                    # unique in the catalog
         description: ...              # optional: why the object is there
+        mass: 0.25                    # optional (kg): the load it must be held against
         shape: {type: box, extents: [0.04, 0.04, 0.04]}     # or:
         # mesh: {path: meshes/part.stl, scale: 0.001}       # relative to the catalog file
         grasps:                       # training objects only
@@ -159,6 +160,8 @@ class CatalogObject:
     mesh: MeshFile | None
     grasps: tuple[Grasp, ...] = ()
     description: str = ""
+    #: kg, where the catalog states it (:func:`tipforge.coverage.object_load`)
+    mass: float | None = None
 
 
 @dataclass(frozen=True)
@@ -365,7 +368,8 @@ def _grasp(value: Any, ctx: _Ctx) -> Grasp:
 
 
 def _object(value: Any, ctx: _Ctx, base: Path, root: Path) -> CatalogObject:
-    v = _mapping(value, ctx, {"name", "description", "shape", "mesh", "grasps"}, {"name"})
+    v = _mapping(value, ctx, {"name", "description", "shape", "mesh", "grasps", "mass"},
+                 {"name"})
     name = _name(v["name"], ctx.at("name"))
     ctx = _Ctx(ctx.file, f"{ctx.where} ({show(name)})")
     if ("shape" in v) == ("mesh" in v):
@@ -386,9 +390,10 @@ def _object(value: Any, ctx: _Ctx, base: Path, root: Path) -> CatalogObject:
     names = [g.name for g in grasps]
     if len(set(names)) != len(names):
         raise ctx.at("grasps").fail(f"grasp names must be unique, got {names}")
+    mass = _number(v["mass"], ctx.at("mass"), positive=True) if "mass" in v else None
     return CatalogObject(name=name, shape=shape, mesh=mesh, grasps=grasps,
                          description=_description(v.get("description", ""),
-                                                  ctx.at("description")))
+                                                  ctx.at("description")), mass=mass)
 
 
 def load_catalog(path: str | Path, root: str | Path | None = None) -> Catalog:

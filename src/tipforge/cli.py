@@ -31,8 +31,11 @@ from typer.core import TyperGroup
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.defaults import (
     BASIN_HOPS,
+    DEFAULT_MOUNTS,
     DEFAULT_SEED,
     K_MAX,
+    LOAD_SAFETY_FACTOR,
+    OBJECT_DENSITY,
     PIPELINE_PLANNER_ITERATIONS,
     PIPELINE_ROBUSTNESS_SAMPLES,
     SAMPLING_DENSITY,
@@ -264,7 +267,7 @@ def _check_runner(runner: str, workers: int | None, dask_address: str | None) ->
 
 
 def _print_run(run_dir: Path, design: bool = True) -> None:
-    from reports.summary import evaluation_summary, stability_summary
+    from reports.summary import evaluation_summary, recommendation_lines, stability_summary
 
     if design:
         _print_design(run_dir)
@@ -281,6 +284,8 @@ def _print_run(run_dir: Path, design: bool = True) -> None:
         typer.echo(f"  {r['pair']:<10} median planner residual {rms}, median break force "
                    f"{force}")
     for line in stability_summary(run_dir):
+        typer.echo(f"  {line}")
+    for line in recommendation_lines(run_dir):
         typer.echo(f"  {line}")
 
 
@@ -502,6 +507,59 @@ def physics(
             _print_agreement(figures)
         typer.echo(f"report: {run_dir / 'report.html'}")
         _outcome(state, "physics")
+
+
+@app.command()
+def recommend(
+    run_dir: Annotated[Path, typer.Argument(help="An evaluated run directory")],
+    benchmark: Annotated[Path | None, typer.Option(
+        help="Catalog of the objects to hold (default: the one the run was evaluated on); "
+             "its objects must have been evaluated")] = None,
+    mounts: Annotated[int, typer.Option(
+        help="Pairs to choose for mounting, swapped between objects")] = DEFAULT_MOUNTS,
+    print_: Annotated[int | None, typer.Option(
+        "--print", help="Designs to choose for printing (flat is free; default: 2, or every "
+                        "design where there are fewer)")] = None,
+    load: Annotated[float | None, typer.Option(
+        help="A fixed load (N) every grasp must hold in every paper direction (default: the "
+             "object's weight × the safety factor)")] = None,
+    safety_factor: Annotated[float, typer.Option(
+        help="Factor on an object's weight for its load")] = LOAD_SAFETY_FACTOR,
+    density: Annotated[float, typer.Option(
+        help="kg/m³ of an object whose catalog entry states no mass")] = OBJECT_DENSITY,
+    runner: Runner = "threads", verbose: Verbose = False,
+) -> None:
+    """Which pairs to mount and which designs to print so that the most of RUN_DIR's
+    benchmark objects are held (exact, with the greedy answer beside it), into RUN_DIR's
+    coverage and recommendation tables and its report."""
+    with _command():
+        _prefect_environment(verbose)
+        from reports.summary import recommendation_lines
+
+        from tipforge import coverage, recommendation, store
+        from tipforge.runs import read_manifest
+
+        read_manifest(run_dir)
+        for table in ("plans", "fingertips"):
+            if not (run_dir / f"{table}.parquet").is_file():
+                raise TipforgeError(f"{run_dir} has no {table} ({table}.parquet); run "
+                                    f"`tipforge run` or `tipforge evaluate` first")
+        coverage.LoadRule(load, safety_factor, density)  # its values checked before any work
+        designs = tuple(n for n in store.fingertip_names(run_dir / "fingertips.parquet")
+                        if n != recommendation.FLAT)
+        recommendation.check_budgets(designs, mounts, print_)
+        if benchmark is not None:
+            load_catalog(benchmark)
+        _check_runner(runner, None, None)
+        from flows.recommend import recommend as recommend_flow
+
+        typer.echo(f"tipforge recommend → {run_dir}")
+        _run_flow(recommend_flow, runner, None, None, run_dir=str(run_dir),
+                  benchmark=str(benchmark) if benchmark else None, load=load,
+                  safety_factor=safety_factor, density=density, mounts=mounts, prints=print_)
+        for line in recommendation_lines(run_dir):
+            typer.echo(f"  {line}")
+        typer.echo(f"report: {run_dir / 'report.html'}")
 
 
 def _check_physics() -> None:

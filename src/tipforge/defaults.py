@@ -88,6 +88,27 @@ GRIP_FORCE = 20.0
 #: Stored forces are uncapped; the paper's figure is the capped one.
 DYNAMOMETER_LIMIT = 30.0
 
+# --- Loads an object must be held against (tipforge.coverage) ------------------------------
+#: Standard gravity (m/s²): an object's weight is its mass times this.
+GRAVITY = 9.80665
+#: Density (kg/m³) that makes a mass of an object's volume where its catalog entry states none:
+#: 1000, water. Solid plastics lie about it (PP 900, ABS 1050, PLA 1240) and so do the filled
+#: containers of everyday object sets (a full can or bottle is mostly water); a hollow or
+#: lightly filled object weighs less, so the load is conservative for it. A catalog ``mass``
+#: (kg) replaces it for that object.
+OBJECT_DENSITY = 1000.0
+#: Factor on an object's weight for the load its grasp must hold in every paper direction: 2,
+#: the weight again for the accelerations of a brisk pick-and-place (about 1 g) on top of
+#: gravity's own. ``--load`` replaces weight × factor by a fixed load.
+LOAD_SAFETY_FACTOR = 2.0
+
+#: Pairs a recommendation mounts unless told (``--mounts``): 1, one pair for the whole
+#: catalog, as on the paper's Baxter ("only 2 of them can be installed at the same time").
+DEFAULT_MOUNTS = 1
+#: Designs a recommendation prints unless told (``--print``): 2, one per finger of a parallel
+#: gripper (or fewer where the run has fewer designs).
+DEFAULT_PRINTS = 2
+
 # --- Randomness -----------------------------------------------------------------------------
 #: Seed used when a run is given none (the paper's date of publication, 2018-01-04), recorded
 #: in the run manifest so a run is reproducible.

@@ -229,6 +229,51 @@ SCHEMAS: dict[str, pa.Schema] = {
             "direction, N; sink_mm is how far MuJoCo's pads sank at rest, seconds the "
             "simulation time per direction.",
     ),
+    "coverage": _schema(
+        ("object", pa.string(), False),
+        ("pair", pa.string(), False),
+        ("tip_a", pa.string(), False),
+        ("tip_b", pa.string(), False),
+        ("load_n", pa.float64(), False),
+        ("mass_kg", pa.float64(), True),
+        ("mass_source", pa.string(), False),
+        ("least_break_n", pa.float64(), True),
+        ("margin", pa.float64(), True),
+        ("covered", pa.bool_(), False),
+        ("reason", pa.string(), False),
+        doc="Which pair covers which object (tipforge.coverage): its plan feasible, free of "
+            "the gripper, held at rest and resisting load_n (N) in every paper direction; "
+            "mass_kg and where it came from (catalog, volume, hull volume; fixed: a given "
+            "load), the least break force over the paper directions (N), the margin "
+            "least_break_n / load_n, and why a pair does not cover (empty where it does).",
+    ),
+    "recommendation": _schema(
+        ("question", pa.string(), False),
+        ("mounts", pa.int32(), True),
+        ("prints", pa.int32(), True),
+        ("method", pa.string(), False),
+        ("asked", pa.bool_(), False),
+        ("objective", pa.string(), False),
+        ("pairs", pa.list_(pa.string()), False),
+        ("holds", pa.list_(pa.int32()), False),
+        ("designs", pa.list_(pa.string()), False),
+        ("covered", pa.int32(), False),
+        ("objects", pa.int32(), False),
+        ("uncovered", pa.list_(pa.string()), False),
+        ("margin", pa.float64(), False),
+        ("optimal", pa.bool_(), True),
+        ("gap", pa.int32(), False),
+        ("load_rule", pa.string(), False),
+        doc="Which pairs to mount and which designs to print (tipforge.recommendation): per "
+            "question (mounts: M pairs, every design printed; prints: N designs, flat free) "
+            "and budget, the exact answer (an integer program, HiGHS; optimal: proven) and "
+            "the greedy one (optimal null), the pairs chosen and how many objects each holds "
+            "(as the best chosen pair for them), the designs to print, objects covered of "
+            "all, those not covered, the margin (sum over covered objects of log2 of the best "
+            "chosen pair's least break force over the load), gap (objects the exact answer "
+            "covers beyond greedy) and the load rule; asked marks the budgets asked for, the "
+            "other rows are the coverage curve (objective: coverage only).",
+    ),
     "plan_points": _schema(
         ("object", pa.string(), False),
         ("pair", pa.string(), False),

@@ -1,0 +1,46 @@
+"""Task of the recommendation: which pairs to mount and which designs to print for the
+objects of a catalog (:mod:`tipforge.coverage`, :mod:`tipforge.recommendation`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow as pa
+from prefect import task
+from prefect.cache_policies import NO_CACHE
+
+from tipforge import coverage, recommendation, store
+from tipforge.catalog import load_catalog
+
+
+# not cached: it reads the run's plans and stability tables, which its inputs do not name
+@task(name="recommend", cache_policy=NO_CACHE)
+def recommend(run_dir: Path, benchmark: str, rule: coverage.LoadRule, mounts: int,
+              prints: int | None) -> dict[str, pa.Table]:
+    """The ``coverage`` and ``recommendation`` tables of the run for ``benchmark``'s
+    objects."""
+    plans = store.read_table(run_dir, "plans").to_pandas()
+    stability = store.read_table(run_dir, "stability").to_pandas()
+    objects = load_catalog(benchmark).objects
+    coverage.check_evaluated(objects, plans, str(run_dir))
+    frame = coverage.coverage(plans[plans.object.isin([o.name for o in objects])], stability,
+                              coverage.catalog_loads(objects, rule))
+    rec = recommendation.recommend(frame, mounts, prints, rule.describe())
+    return {"coverage": store.rows_table("coverage", coverage.coverage_rows(frame)),
+            "recommendation": store.rows_table("recommendation",
+                                               recommendation.recommendation_rows(rec))}
+
+
+@task(name="recommend-catalog", cache_policy=NO_CACHE)
+def catalog(run_dir: Path, benchmark: str | None) -> str:
+    """The catalog whose objects a recommendation is for: the given one, else the one the
+    run's last evaluation read."""
+    from tipforge.runs import read_manifest
+
+    if benchmark:
+        return benchmark
+    record = read_manifest(run_dir).get("catalogs", {}).get("benchmark")
+    if not isinstance(record, dict) or "path" not in record:
+        raise coverage.CoverageError(f"recommend: {run_dir} records no evaluation: run "
+                                     f"`tipforge evaluate` first")
+    return str(record["path"])
