@@ -79,7 +79,7 @@ def best_pairs(coverage: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for obj, g in coverage.groupby("object", sort=False):
         held = g[g.covered].sort_values("margin", ascending=False)
-        row: dict[str, Any] = {"object": obj, "load (N)": float(g.load_n.iloc[0]),
+        row: dict[str, Any] = {"object": obj, "load (N)": g.load_n.iloc[0],
                                "mass from": g.mass_source.iloc[0], "pairs holding": len(held),
                                "best pair": None, "margin": None, "runner-up": None,
                                "runner-up margin": None, "why not held": ""}

@@ -533,3 +533,55 @@ def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
     done = runs.read_manifest(run)
     assert done["status"] == "completed" and "running" not in [
         s["status"] for s in done["stages"]]
+
+
+def test_the_evaluation_recommends_and_keeps_the_object_it_could_not_plan(
+        pipeline_run: PipelineRun):
+    import duckdb
+
+    run = pipeline_run.run_dir
+    cov = store.read_table(run, "coverage").to_pandas()
+    plans = store.read_table(run, "plans").to_pandas()
+    assert len(cov) == len(plans) == 21  # every (object, pair), the failed ones too
+    broken = cov[cov.object == "broken-scan"]
+    assert not broken.covered.any() and broken.reason.str.startswith("no grasp (failed").all()
+    rec = duckdb.sql(f"select * from '{run / 'recommendation.parquet'}' where asked and "
+                     f"method = 'exact' order by question").df()
+    assert list(rec.question) == ["mounts", "prints"] and rec.optimal.all()
+    assert all("broken-scan" in u for u in rec.uncovered)
+    assert (rec.objects == 3).all()
+    # the exact answer by brute force over the coverage table: the best single pair
+    held = cov[cov.covered].groupby("pair").object.nunique()
+    assert rec.covered.iloc[0] == (held.max() if len(held) else 0)
+    assert "mount 1 pair:" in pipeline_run.output
+
+
+def test_recommend_refuses_bad_budgets_first_and_answers_again(pipeline_run: PipelineRun,
+                                                               tmp_path: Path):
+    run = tmp_path / pipeline_run.run_dir.name
+    shutil.copytree(pipeline_run.run_dir, run)
+    before = runs.read_manifest(run, settle=False)
+    designs = [n for n in store.fingertip_names(run / "fingertips.parquet") if n != "flat"]
+    for args, says in ((["--mounts", "0"], "expected mounts an integer ≥ 1, got 0"),
+                       (["--print", str(len(designs) + 1)], "expected prints at most the "
+                                                            f"{len(designs)} designs"),
+                       (["--load", "-1"], "expected the load (N) a finite number > 0"),
+                       (["--load", "0"], "expected the load (N) a finite number > 0")):
+        result = CliRunner().invoke(app, ["recommend", str(run), *args])
+        assert result.exit_code == 2, result.output
+        (line,) = result.output.strip().splitlines()
+        assert says in line
+    assert runs.read_manifest(run, settle=False)["stages"] == before["stages"]  # no work
+    result = CliRunner().invoke(app, ["recommend", str(run), "--mounts", "2", "--load", "0.5"])
+    assert result.exit_code == 0, result.output
+    assert "mount 2 pairs:" in result.output and "a fixed 0.5 N" in result.output
+    rec = store.read_table(run, "recommendation").to_pandas()
+    asked = rec[rec.asked & (rec.question == "mounts")]
+    assert set(asked.mounts) == {2} and (asked.load_rule == "a fixed 0.5 N").all()
+    cov = store.read_table(run, "coverage").to_pandas()
+    assert (cov.load_n == 0.5).all() and (cov.mass_source == "fixed").all()
+    after = runs.read_manifest(run)
+    assert after["stages"][-1]["stage"] == "recommend"
+    assert after["stages"][-1]["status"] == "completed"
+    assert after["status"] == before["status"]  # a recommendation changes no outcome
+    assert 'id="recommendation"' in (run / "report.html").read_text()

@@ -66,10 +66,11 @@ class LoadRule:
 class ObjectLoad:
     """An object's load (N), its mass (kg; None under a fixed load) and where the mass came
     from: "catalog", "volume" (a closed mesh), "hull volume" (an open scan: its convex hull,
-    an upper bound) or "fixed"."""
+    an upper bound) or "fixed"; an object whose mesh cannot be built has no load (None) and
+    the reason as its source."""
 
     name: str
-    load: float
+    load: float | None
     mass: float | None
     source: str
 
@@ -116,7 +117,7 @@ def coverage(plans: pd.DataFrame, stability: pd.DataFrame, loads: dict[str, Obje
             continue
         load = loads[obj]
         least, reason = _least_break(plan, forces.get((obj, plan["pair"])), load.load)
-        margin = least / load.load if least is not None else None
+        margin = least / load.load if least is not None and load.load else None
         rows.append({"object": obj, "pair": plan["pair"], "tip_a": plan["tip_a"],
                      "tip_b": plan["tip_b"], "load_n": load.load, "mass_kg": load.mass,
                      "mass_source": load.source, "least_break_n": least, "margin": margin,
@@ -124,7 +125,7 @@ def coverage(plans: pd.DataFrame, stability: pd.DataFrame, loads: dict[str, Obje
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
-def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: float
+def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: float | None
                  ) -> tuple[float | None, str]:
     """(least break force over the paper directions or None, why the plan (a ``plans`` row)
     does not cover its object: "" where it does)."""
@@ -142,6 +143,8 @@ def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: flo
         return None, f"no pull test in {', '.join(missing)}"
     weakest = int(np.argmin(forces.break_force.to_numpy()))
     least = float(forces.break_force.iloc[weakest])
+    if load is None:
+        return least, "its load is unknown (no mesh to weigh)"
     if not np.isfinite(least) or least < load:
         return least, (f"breaks at {least:.2f} N < {load:.2f} N in "
                        f"{forces.direction.iloc[weakest]}")
@@ -156,7 +159,10 @@ def catalog_loads(objects: Any, rule: LoadRule) -> dict[str, ObjectLoad]:
     out = {}
     for obj in objects:
         needs_mesh = rule.load is None and obj.mass is None
-        out[obj.name] = object_load(obj, rule, build_mesh(obj) if needs_mesh else None)
+        try:
+            out[obj.name] = object_load(obj, rule, build_mesh(obj) if needs_mesh else None)
+        except TipforgeError as exc:  # its plans failed on the same mesh and say why
+            out[obj.name] = ObjectLoad(obj.name, None, None, f"no mesh: {exc}"[:200])
     return out
 
 

@@ -14,8 +14,10 @@ break force over the load). Break force is what coverage is about, not the plann
 the logarithm makes a doubling of any object's margin weigh the same, so one object held a
 hundred times over cannot outweigh several held with modest room.
 
-:func:`exact` solves each question as an integer program (scipy's ``milp``, HiGHS), first the
-coverage, then the margin at that coverage; :func:`brute_force` enumerates (the reference, for
+:func:`exact` solves each question as one integer program (scipy's ``milp``, HiGHS) whose
+objective is the coverage plus the margin scaled so that all of it weighs less than one
+object (lexicographic: a single program was 5-8× quicker than coverage then margin at that
+coverage, measured on bench/recommend.py); :func:`brute_force` enumerates (the reference, for
 small instances); :func:`greedy` is the usual baseline, printed beside the exact answer with
 its gap.
 
@@ -45,9 +47,11 @@ from tipforge.errors import TipforgeError
 #: The fingertip every gripper has: never printed, free in every budget.
 FLAT = "flat"
 
-#: Slack on the coverage the margin stage must keep: coverage counts are integers, so half of
-#: one keeps the solver's feasibility tolerance (1e-6) from dropping an object.
-COVERAGE_SLACK = 0.5
+#: HiGHS's relative optimality gap: 1e-7 of an objective of at most a few thousand objects is
+#: far below the half object that separates two coverages (:func:`margin_scale`) and leaves
+#: the margin exact to about 1e-7 of itself (its default, 1e-4, stops early by up to 30
+#: log₂ units of margin on the 300-object benchmark).
+MIP_GAP = 1e-7
 
 
 class RecommendationError(TipforgeError):
@@ -232,29 +236,32 @@ def greedy(problem: CoverProblem, mounts: int | None = None,
 
 def exact(problem: CoverProblem, mounts: int | None = None, prints: int | None = None,
           margin: bool = True) -> Choice:
-    """The best choice, by two integer programs (module doc): the most objects covered, then
+    """The best choice, by one integer program (module doc): the most objects covered, then
     (with ``margin``) the most margin at that coverage. ``optimal`` says whether HiGHS proved
-    them optimal: the coverage exactly (an integer, and HiGHS's relative gap of 1e-4 is less
-    than one object below 10 000), the margin within that relative gap. Without ``margin``
-    the choice has the most coverage and the margin that choice happens to have (a curve of
-    coverage against the budget needs no more)."""
+    it optimal within ``MIP_GAP``: the coverage exactly, the margin to about 1e-7 of itself.
+    Without ``margin`` the choice has the most coverage and the margin that choice happens to
+    have (a curve of coverage against the budget needs no more)."""
     check_budgets(problem.designs, mounts, prints)
     program = _Program(problem, mounts, prints)
     if not program.z:
         return choice_of(problem, [], optimal=True)
-    first = program.solve(program.coverage_objective())
-    if first is None:
-        raise RuntimeError("recommend: HiGHS found no solution of the coverage program, "
-                           "which always has one (nothing chosen)")
-    result, proven = first, first.status == 0
+    c = program.coverage_objective()
     if margin:
-        second = program.solve(program.margin_objective(),
-                               at_least=-first.fun - COVERAGE_SLACK)
-        if second is not None:
-            result = second
-        proven = proven and second is not None and second.status == 0
+        c = c + margin_scale(problem) * program.margin_objective()
+    result = program.solve(c)
+    if result is None:
+        raise RuntimeError("recommend: HiGHS found no solution of the program, which always "
+                           "has one (nothing chosen)")
     x = result.x[:len(problem.pairs)]
-    return choice_of(problem, [int(p) for p in np.flatnonzero(x > 0.5)], optimal=proven)
+    return choice_of(problem, [int(p) for p in np.flatnonzero(x > 0.5)],
+                     optimal=result.status == 0)
+
+
+def margin_scale(problem: CoverProblem) -> float:
+    """ε of the objective ``coverage + ε margin``: every margin together weighs at most half
+    an object, so no margin buys coverage, and within HiGHS's gap (``MIP_GAP``) the coverage
+    is exact."""
+    return 0.5 / (float(problem.weight().max(axis=1, initial=0.0).sum()) + 1.0)
 
 
 class _Program:
@@ -296,18 +303,16 @@ class _Program:
         c[self.size - len(self.z):] = [-weight[o, p] for o, p in self.z]
         return c
 
-    def solve(self, c: FloatArray, at_least: float | None = None) -> Any:
-        rows = list(self.rows)
-        if at_least is not None:
-            cols = list(range(self.size - len(self.z), self.size))
-            rows.append((cols, [1.0] * len(cols), at_least, math.inf))
+    def solve(self, c: FloatArray) -> Any:
+        rows = self.rows
         r_idx = [i for i, (cols, _, _, _) in enumerate(rows) for _ in cols]
         c_idx = [col for cols, _, _, _ in rows for col in cols]
         vals = [v for _, vs, _, _ in rows for v in vs]
         a = coo_matrix((vals, (r_idx, c_idx)), shape=(len(rows), self.size)).tocsr()
         result = milp(c, constraints=LinearConstraint(a, [r[2] for r in rows],
                                                       [r[3] for r in rows]),
-                      integrality=self.integrality, bounds=Bounds(0.0, 1.0))
+                      integrality=self.integrality, bounds=Bounds(0.0, 1.0),
+                      options={"mip_rel_gap": MIP_GAP})
         return result if result.x is not None else None
 
 

@@ -234,7 +234,7 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("pair", pa.string(), False),
         ("tip_a", pa.string(), False),
         ("tip_b", pa.string(), False),
-        ("load_n", pa.float64(), False),
+        ("load_n", pa.float64(), True),
         ("mass_kg", pa.float64(), True),
         ("mass_source", pa.string(), False),
         ("least_break_n", pa.float64(), True),
@@ -244,8 +244,9 @@ SCHEMAS: dict[str, pa.Schema] = {
         doc="Which pair covers which object (tipforge.coverage): its plan feasible, free of "
             "the gripper, held at rest and resisting load_n (N) in every paper direction; "
             "mass_kg and where it came from (catalog, volume, hull volume; fixed: a given "
-            "load), the least break force over the paper directions (N), the margin "
-            "least_break_n / load_n, and why a pair does not cover (empty where it does).",
+            "load; no mesh: why the object has no load), the least break force over the "
+            "paper directions (N), the margin least_break_n / load_n, and why a pair does "
+            "not cover (empty where it does).",
     ),
     "recommendation": _schema(
         ("question", pa.string(), False),
