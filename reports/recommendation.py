@@ -66,8 +66,8 @@ def _uncovered(page: Any, rec: pd.DataFrame) -> None:
     for row in asked.to_dict("records"):
         if not len(row["uncovered"]):
             continue
-        budget = (f"{row['mounts']} pair(s) mounted" if row["question"] == "mounts"
-                  else f"{row['prints']} design(s) printed")
+        budget = (f"{int(row['mounts'])} pair(s) mounted" if row["question"] == "mounts"
+                  else f"{int(row['prints'])} design(s) printed")
         links = ", ".join(f'<a href="#obj-{escape(store.file_key(str(o)))}">{escape(str(o))}</a>'
                           for o in row["uncovered"])
         page.parts.append(f'<p class="uncovered">Not held with {escape(budget)}: {links}</p>')
