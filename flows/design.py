@@ -23,7 +23,9 @@ from tipforge.defaults import BASIN_HOPS, DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
 def design_steps(run: Path, training: str, params: designing.DesignParams) -> dict[str, Path]:
     """The design stage's tasks, wired: returns the paths of the tables it wrote."""
     objects = t.training_objects.submit(training, params).result()
-    areas = {t.contact_areas.submit(obj, params): obj.name for obj in objects}
+    # the areas and clusterings do not depend on K or the hops: one K sweep computes them once
+    upstream = params.upstream()
+    areas = {t.contact_areas.submit(obj, upstream): obj.name for obj in objects}
     for done, fut in enumerate(as_completed(list(areas)), start=1):
         progress.step("contact areas", done, len(areas), areas[fut])
     areas_path, n = persist.merge_areas.submit(run, [f.result() for f in areas]).result()
@@ -34,7 +36,7 @@ def design_steps(run: Path, training: str, params: designing.DesignParams) -> di
                                                         n).result()
     progress.step("difference matrix", 1, 1, f"{n} × {n}")
 
-    clusterings = [t.cluster.submit(differences_path, n, kk, params)
+    clusterings = [t.cluster.submit(differences_path, n, kk, upstream)
                    for kk in designing.k_range(n, params)]
     for done, _ in enumerate(as_completed(clusterings), start=1):
         progress.step("clustering", done, len(clusterings))

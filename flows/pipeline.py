@@ -40,11 +40,19 @@ def pipeline(training: str | None = None, benchmark: str | None = None,
     ``run_dir``."""
     params = designing.DesignParams(density=density, seed=seed, k=k, hops=hops)
     run = Path(run_dir) if run_dir else persist.reserve_run.submit(runs_root).result()
-    run_design(run, training or str(shipped_catalog("training")), params, final=False)
-    state = run_evaluate(run, benchmark, {"seed": seed, "iterations": iterations,
-                                          "robustness_samples": robustness_samples,
-                                          "pairs": pairs, "planner": planner,
-                                          "gripper": gripper})
+    return pipeline_steps(run, training or str(shipped_catalog("training")), benchmark, params,
+                          {"seed": seed, "iterations": iterations,
+                           "robustness_samples": robustness_samples, "pairs": pairs,
+                           "planner": planner, "gripper": gripper}, physics)
+
+
+def pipeline_steps(run: Path, training: str, benchmark: str | None,
+                   params: designing.DesignParams, evaluate_in: dict[str, Any],
+                   physics: bool) -> State[dict[str, Any]]:
+    """Design, evaluate (and with ``physics`` check in MuJoCo) into ``run``, then its report;
+    the final state says whether every plan was made."""
+    run_design(run, training, params, final=False)
+    state = run_evaluate(run, benchmark, evaluate_in)
     if physics:
         run_physics(run, None, optional=False)
     path = report(run)

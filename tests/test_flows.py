@@ -585,3 +585,51 @@ def test_recommend_refuses_bad_budgets_first_and_answers_again(pipeline_run: Pip
     assert after["stages"][-1]["status"] == "completed"
     assert after["status"] == before["status"]  # a recommendation changes no outcome
     assert 'id="recommendation"' in (run / "report.html").read_text()
+
+
+def test_k_sweep_designs_every_k_on_the_same_areas_and_says_which_holds_most(
+        prefect_api: dict[str, str], tmp_path: Path):
+    (tmp_path / "one.yaml").write_text(
+        "catalog: one\nobjects:\n  - name: pill\n"
+        "    shape: {type: capsule, radius: 0.018, height: 0.04}\n")
+    runs_root = tmp_path / "runs"
+    for args, says in ((["--k-sweep", "3..2"], "low ≤ high"),
+                       (["--k-sweep", "1..2", "--k", "2"], "--k cannot be given with it")):
+        bad = CliRunner().invoke(app, ["run", "--runs-root", str(runs_root), *args])
+        assert bad.exit_code == 2 and says in bad.output, bad.output
+        assert not runs_root.exists() or not any(runs_root.iterdir())  # before any work
+    result = CliRunner().invoke(app, ["run", "--runs-root", str(runs_root), "--benchmark",
+                                      str(tmp_path / "one.yaml"), "--k-sweep", "1..2",
+                                      *FLOW_EVALUATE_ARGS])
+    assert result.exit_code == 0, result.output
+    (sweep_dir,) = runs_root.glob("sweep-*")
+    table = store.read_table(sweep_dir, "sweep").to_pandas()
+    assert sorted(set(table.k)) == [1, 2]
+    assert list(table[table.k == 2].prints) == [0, 1, 2]
+    assert (table.objects == 1).all() and (table.covered <= table.objects).all()
+    assert "holds the most objects" in result.output
+    assert 'id="verdict"' in (sweep_dir / "sweep.html").read_text()
+    by_k = {int(r["k"]): r["run_id"] for r in table.to_dict("records")}
+    one, two = (runs_root / by_k[1], runs_root / by_k[2])
+    assert store.fingertip_names(one / "fingertips.parquet") == ["I", "flat"]
+    assert store.fingertip_names(two / "fingertips.parquet") == ["I", "II", "flat"]
+    # the same training areas and differences for every K, the second K's from the cache
+    for name in ("contact_areas", "differences"):
+        assert store.read_table(one, name).equals(store.read_table(two, name)), name
+    (swept,) = _sweep_runs(sweep_dir)
+    areas = task_states(swept.id, "contact-areas")
+    objects = len(set(store.read_table(one, "contact_areas").to_pandas().object))
+    assert len(areas) == 2 * objects and areas.count("Cached") >= objects
+    assert set(store.read_table(two, "plans").to_pandas().pair) == {
+        "I-I", "I-II", "II-II", "flat-flat"}
+
+
+def _sweep_runs(sweep_dir: Path) -> list[Any]:
+    """The ``k-sweep`` flow runs into ``sweep_dir``."""
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import FlowFilter, FlowFilterName
+
+    with get_client(sync_client=True) as client:
+        runs = client.read_flow_runs(flow_filter=FlowFilter(name=FlowFilterName(any_=["k-sweep"])),
+                                     limit=50)
+    return [r for r in runs if str(r.parameters.get("sweep_dir")) == str(sweep_dir)]

@@ -223,3 +223,41 @@ def test_check_evaluated_names_an_object_without_plans():
     objects = [CatalogObject("o", {}, None), CatalogObject("new", {}, None)]
     with pytest.raises(CoverageError, match="object 'new' has no plans in RUN"):
         coverage.check_evaluated(objects, plans, "RUN")
+
+
+# --- the K sweep -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text,ks", [("2..6", [2, 3, 4, 5, 6]), ("3,2,5,3", [2, 3, 5]),
+                                     (" 1 .. 2 ", [1, 2])])
+def test_k_sweep_text(text, ks):
+    from tipforge.sweep import parse_k_sweep
+
+    assert parse_k_sweep(text) == ks
+
+
+@pytest.mark.parametrize("text,says", [
+    ("3..2", "low ≤ high"), ("0..3", "every K from 1 to 8"), ("2..9", "every K from 1 to 8"),
+    ("4", "at least two K"), ("2-6", "a range such as 2..6"), ("", "a range such as 2..6"),
+    ("2..x", "a range such as 2..6")])
+def test_bad_k_sweeps_are_one_line(text, says):
+    from tipforge.sweep import SweepError, parse_k_sweep
+
+    with pytest.raises(SweepError) as err:
+        parse_k_sweep(text)
+    assert says in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_sweep_verdict_is_most_held_then_fewest_prints_then_smallest_k():
+    from tipforge.sweep import verdict
+
+    def row(k, prints, covered):
+        return {"k": k, "prints": prints, "covered": covered, "objects": 10,
+                "designs": [f"d{i}" for i in range(prints)], "optimal": True}
+
+    rows = [row(2, 0, 6), row(2, 1, 8), row(2, 2, 9),
+            row(3, 0, 6), row(3, 1, 8), row(3, 2, 10), row(3, 3, 10),
+            row(4, 0, 6), row(4, 1, 9), row(4, 2, 10), row(4, 3, 10), row(4, 4, 10)]
+    v = verdict(rows)
+    assert (v.k, v.prints, v.covered, v.designs) == (3, 2, 10, ("d0", "d1"))
+    rows.append(row(5, 1, 10))  # a larger K that needs fewer prints wins
+    assert (verdict(rows).k, verdict(rows).prints) == (5, 1)

@@ -366,6 +366,10 @@ def run(
     physics: Annotated[bool, typer.Option(
         "--physics", help="Check the pull test in MuJoCo after the evaluation (opt-in; needs "
         "tipforge[physics])")] = False,
+    k_sweep: Annotated[str | None, typer.Option(
+        help="Design every K of a range (2..6) or list (2,3,5) on the same training areas, "
+             "one run each, and say which K holds the most objects with the fewest prints")
+    ] = None,
     runner: Runner = "threads", workers: Workers = None, dask_address: DaskAddress = None,
     verbose: Verbose = False,
 ) -> None:
@@ -374,6 +378,13 @@ def run(
     Finished work is reused: a re-run with the same inputs and parameters takes its results
     from Prefect's cache, as does a run started again after a crash.
     """
+    if k_sweep is not None:
+        return _run_sweep(k_sweep, training=training, benchmark=benchmark,
+                          runs_root=runs_root, seed=seed, density=density, k=k, hops=hops,
+                          iterations=iterations, robustness_samples=robustness_samples,
+                          pair=pair, planner=planner, gripper=gripper, physics=physics,
+                          runner=runner, workers=workers, dask_address=dask_address,
+                          verbose=verbose)
     with _command():
         _prefect_environment(verbose)
         from tipforge.evaluation import possible_fingertips
@@ -406,6 +417,66 @@ def run(
         typer.echo(f"output: {run_dir}")
         typer.echo(f"report: {run_dir / 'report.html'}")
         _outcome(state, "run")
+
+
+def _run_sweep(text: str, *, training: Path | None, benchmark: Path | None, runs_root: str,
+               seed: int, density: float, k: int | None, hops: int, iterations: int,
+               robustness_samples: int, pair: list[str] | None, planner: str,
+               gripper: Path | None, physics: bool, runner: str, workers: int | None,
+               dask_address: str | None, verbose: bool) -> None:
+    """``tipforge run --k-sweep``: the options checked for every K before any run exists, one
+    run directory per K and the sweep's directory reserved, the ``k-sweep`` flow run."""
+    with _command():
+        _prefect_environment(verbose)
+        from tipforge.runs import new_run_dir
+        from tipforge.sweep import parse_k_sweep
+
+        ks = parse_k_sweep(text)
+        for other, given in (("--k", k is not None), ("--pair", bool(pair)),
+                             ("--physics", physics)):
+            if given:
+                raise TipforgeError(f"--k-sweep: {other} cannot be given with it (the sweep "
+                                    f"sets K, its pairs follow from K, --physics checks one run)")
+        _check_runner(runner, workers, dask_address)
+        train = ""
+        for kk in ks:
+            train = _checked_design(training, seed, density, kk, hops)
+        bench = _checked_evaluation(benchmark, seed, iterations, robustness_samples, None,
+                                    planner, gripper, None)
+        from flows.sweep import k_sweep
+
+        sweep_dir = new_run_dir(runs_root, prefix="sweep")
+        run_dirs = {kk: _reserve(runs_root) for kk in ks}
+        typer.echo(f"tipforge run --k-sweep {','.join(map(str, ks))} → {sweep_dir}")
+        try:
+            state = _run_flow(k_sweep, runner, workers, dask_address, sweep_dir=str(sweep_dir),
+                              run_dirs={kk: str(d) for kk, d in run_dirs.items()},
+                              training=train, benchmark=bench, seed=seed, density=density,
+                              iterations=iterations, robustness_samples=robustness_samples,
+                              planner=planner, gripper=str(gripper) if gripper else None,
+                              hops=hops)
+        finally:
+            for d in (*run_dirs.values(), sweep_dir):
+                _drop_if_unstarted(d)
+        _print_sweep(sweep_dir, run_dirs)
+        _outcome(state, "k sweep")
+
+
+def _print_sweep(sweep_dir: Path, run_dirs: dict[int, Path]) -> None:
+    from reports.sweep import verdict_line
+
+    from tipforge import store
+
+    if not (sweep_dir / "sweep.parquet").is_file():
+        return
+    rows = store.read_table(sweep_dir, "sweep").to_pylist()
+    for kk, run_dir in run_dirs.items():
+        held = [f"{r['covered']}" for r in rows if r["k"] == kk]
+        objects = next((r["objects"] for r in rows if r["k"] == kk), 0)
+        typer.echo(f"  K = {kk} ({run_dir.name}): objects held of {objects} with 0, 1, ... "
+                   f"designs printed: {', '.join(held)}")
+    typer.echo(f"  {verdict_line(sweep_dir)}")
+    typer.echo(f"sweep: {sweep_dir / 'sweep.html'}")
 
 
 @app.command()

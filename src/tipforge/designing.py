@@ -5,7 +5,7 @@ solids, each step a function from stored tables to tables, so a Prefect task is 
 from __future__ import annotations
 
 import itertools
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,12 @@ class DesignParams:
     k: int | None = None
     #: Basin hops of each fingertip's design (``defaults.BASIN_HOPS``, why there).
     hops: int = BASIN_HOPS
+
+    def upstream(self) -> DesignParams:
+        """These parameters with K and the hops at their defaults: what the contact areas and
+        the clusterings depend on (K picks among the clusterings, hops shape the designs), so
+        a K sweep computes them once."""
+        return replace(self, k=None, hops=BASIN_HOPS)
 
     def __post_init__(self) -> None:
         if not isinstance(self.tip, TipShape):

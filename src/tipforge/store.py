@@ -275,6 +275,19 @@ SCHEMAS: dict[str, pa.Schema] = {
             "covers beyond greedy) and the load rule; asked marks the budgets asked for, the "
             "other rows are the coverage curve (objective: coverage only).",
     ),
+    "sweep": _schema(
+        ("k", pa.int32(), False),
+        ("run_id", pa.string(), False),
+        ("prints", pa.int32(), False),
+        ("covered", pa.int32(), False),
+        ("objects", pa.int32(), False),
+        ("greedy_covered", pa.int32(), False),
+        ("designs", pa.list_(pa.string()), False),
+        ("optimal", pa.bool_(), False),
+        doc="A K sweep (tipforge.sweep): per number of primitives K (its run run_id) and "
+            "number of designs printed, the objects held by the exact recommendation (of "
+            "all), the greedy one's, the designs printed, and whether HiGHS proved it.",
+    ),
     "plan_points": _schema(
         ("object", pa.string(), False),
         ("pair", pa.string(), False),
