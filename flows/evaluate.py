@@ -9,12 +9,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from prefect import flow
+from prefect import flow, get_run_logger
 from prefect.futures import as_completed
 from prefect.states import Completed, Failed, State
 
 from flows import progress
-from flows.recommend import recommend_steps
+from flows.recommend import run_recommend
 from flows.stage import recorded_steps, report
 from tasks import evaluate as t
 from tasks import persist
@@ -27,6 +27,7 @@ from tipforge.defaults import (
     PIPELINE_PLANNER_ITERATIONS,
     PIPELINE_ROBUSTNESS_SAMPLES,
 )
+from tipforge.errors import TipforgeError
 
 
 def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
@@ -45,8 +46,6 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
         progress.step("plans", done, len(futures), message)
     persist.merge_plans.submit(run, [store.part_key(obj.name, evaluation.pair_name(*pair))
                                      for obj, pair in jobs]).result()
-    # which pair to mount and which designs to print, under the default load and budgets
-    recommend_steps(run, benchmark, LoadRule(), DEFAULT_MOUNTS, None)
     return r.evaluation_summary.submit(run).result()
 
 
@@ -64,6 +63,12 @@ def run_evaluate(run: Path, benchmark: str | None, params_in: dict[str, Any]
     status = "failed" if summary["failed"] else "completed"
     persist.end_stage.submit(run, "evaluate", status, summary["failure"],
                              {"evaluate": seconds}).result()
+    # which pair to mount and which designs to print, under the default load and budgets: a
+    # stage of its own, whose failure (recorded there) leaves the plans and their outcome
+    try:
+        run_recommend(run, path, LoadRule(), DEFAULT_MOUNTS, None)
+    except TipforgeError as exc:
+        get_run_logger().warning(f"recommendation not made: {exc}")
     if summary["failed"]:
         return Failed(message=summary["failure"], data=summary)
     return Completed(message=f"{summary['plans']} plans", data=summary)

@@ -716,7 +716,8 @@ def build_report(run_dir: str | Path) -> Path:
             '<a href="#planning">planning</a><a href="#dataset">dataset</a>'
             '<a href="#stability">stability</a>'
             + ('<a href="#recommendation">recommendation</a>'
-               if (run / "recommendation.parquet").is_file() else "")
+               if all((run / f"{t}.parquet").is_file() for t in ("coverage", "recommendation"))
+               else "")
             + '<a href="../index.html">all runs</a></nav>'
             + "\n".join(page.parts) + f"<script>var TIPFORGE_TEMPLATE = {_template()};"
             f"{RENDER}</script></body></html>\n")

@@ -175,7 +175,7 @@ def recommendation_lines(run_dir: Path) -> list[str]:
         budget = (f"mount {exact['mounts']} pair{'s' if exact['mounts'] != 1 else ''}"
                   if question == "mounts" else
                   f"print {exact['prints']} design{'s' if exact['prints'] != 1 else ''} "
-                  f"({', '.join(exact['designs']) or 'none: flat only'})")
+                  f"(chosen: {', '.join(exact['designs']) or 'none, flat holds as many'})")
         proof = "proven optimal" if exact["optimal"] else "not proven optimal"
         lines.append(f"{budget}: {exact['covered']} of {exact['objects']} objects held "
                      f"(exact, {proof}; greedy {greedy['covered']}, gap {exact['gap']})")

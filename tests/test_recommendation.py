@@ -261,3 +261,19 @@ def test_the_sweep_verdict_is_most_held_then_fewest_prints_then_smallest_k():
     assert (v.k, v.prints, v.covered, v.designs) == (3, 2, 10, ("d0", "d1"))
     rows.append(row(5, 1, 10))  # a larger K that needs fewer prints wins
     assert (verdict(rows).k, verdict(rows).prints) == (5, 1)
+
+
+def test_a_flat_scan_has_no_load_and_holds_nothing():
+    sheet = trimesh.Trimesh(vertices=[[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0], [0.05, 0.05, 0]],
+                            faces=[[0, 1, 2], [1, 3, 2]])
+    obj = CatalogObject("sheet", {"type": "box"}, None)
+    with pytest.raises(CoverageError, match="encloses no volume .* give the object a mass"):
+        coverage.object_load(obj, LoadRule(), sheet)
+    no_load = coverage.ObjectLoad("sheet", None, None, "no load: flat")
+    plans = pd.DataFrame([plan("sheet", "I-I")])
+    frame = coverage.coverage(plans, pd.DataFrame(pulls("sheet", "I-I", FOUR)),
+                              {"sheet": no_load})
+    assert not frame.covered.iloc[0]
+    assert frame.reason.iloc[0] == "its load is unknown (see mass_source)"
+    problem = recommendation.problem_from_coverage(frame)
+    assert exact(problem).uncovered == ("sheet",)

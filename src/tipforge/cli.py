@@ -587,9 +587,11 @@ def recommend(
         help="Catalog of the objects to hold (default: the one the run was evaluated on); "
              "its objects must have been evaluated")] = None,
     mounts: Annotated[int, typer.Option(
-        help="Pairs to choose for mounting, swapped between objects")] = DEFAULT_MOUNTS,
+        help="Pairs to choose for mounting, swapped between objects (a question of its own: "
+             "every design printed)")] = DEFAULT_MOUNTS,
     print_: Annotated[int | None, typer.Option(
-        "--print", help="Designs to choose for printing (flat is free; default: 2, or every "
+        "--print", help="Designs to choose for printing (a question of its own: flat is free, "
+                        "any pair of the printed designs may be mounted; default: 2, or every "
                         "design where there are fewer)")] = None,
     load: Annotated[float | None, typer.Option(
         help="A fixed load (N) every grasp must hold in every paper direction (default: the "
@@ -610,17 +612,21 @@ def recommend(
         from tipforge import coverage, recommendation, store
         from tipforge.runs import read_manifest
 
-        read_manifest(run_dir)
-        for table in ("plans", "fingertips"):
-            if not (run_dir / f"{table}.parquet").is_file():
-                raise TipforgeError(f"{run_dir} has no {table} ({table}.parquet); run "
-                                    f"`tipforge run` or `tipforge evaluate` first")
+        manifest = read_manifest(run_dir)
+        if not (run_dir / "plans.parquet").is_file():
+            raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge run` or "
+                                f"`tipforge evaluate` first")
         coverage.LoadRule(load, safety_factor, density)  # its values checked before any work
-        designs = tuple(n for n in store.fingertip_names(run_dir / "fingertips.parquet")
-                        if n != recommendation.FLAT)
+        plans = store.read_table(run_dir, "plans").to_pandas()
+        designs = tuple(dict.fromkeys(t for t in (*plans.tip_a, *plans.tip_b)
+                                      if t != recommendation.FLAT))
         recommendation.check_budgets(designs, mounts, print_)
-        if benchmark is not None:
-            load_catalog(benchmark)
+        evaluated = manifest.get("catalogs", {}).get("benchmark", {}).get("path")
+        if benchmark is None and evaluated is None:
+            raise TipforgeError(f"recommend: {run_dir} records no evaluation: run `tipforge "
+                                f"evaluate` first")
+        coverage.check_evaluated(load_catalog(benchmark or evaluated).objects, plans,
+                                 str(run_dir))
         _check_runner(runner, None, None)
         from flows.recommend import recommend as recommend_flow
 

@@ -80,7 +80,12 @@ def object_volume(mesh: Any) -> tuple[float, str]:
     load errs heavy)."""
     if mesh.is_watertight and mesh.volume > 0:
         return float(mesh.volume), "volume"
-    return float(mesh.convex_hull.volume), "hull volume"
+    with np.errstate(invalid="ignore", divide="ignore"):  # a flat hull's centre of mass is 0/0
+        hull = float(mesh.convex_hull.volume)
+    if not hull > 0:
+        raise CoverageError(f"a flat mesh encloses no volume (its convex hull: {hull:g} m³): "
+                            f"give the object a mass")
+    return hull, "hull volume"
 
 
 def object_load(obj: CatalogObject, rule: LoadRule, mesh: Any = None) -> ObjectLoad:
@@ -117,7 +122,7 @@ def coverage(plans: pd.DataFrame, stability: pd.DataFrame, loads: dict[str, Obje
             continue
         load = loads[obj]
         least, reason = _least_break(plan, forces.get((obj, plan["pair"])), load.load)
-        margin = least / load.load if least is not None and load.load else None
+        margin = least / load.load if least is not None and load.load is not None else None
         rows.append({"object": obj, "pair": plan["pair"], "tip_a": plan["tip_a"],
                      "tip_b": plan["tip_b"], "load_n": load.load, "mass_kg": load.mass,
                      "mass_source": load.source, "least_break_n": least, "margin": margin,
@@ -144,7 +149,7 @@ def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: flo
     weakest = int(np.argmin(forces.break_force.to_numpy()))
     least = float(forces.break_force.iloc[weakest])
     if load is None:
-        return least, "its load is unknown (no mesh to weigh)"
+        return least, "its load is unknown (see mass_source)"
     if not np.isfinite(least) or least < load:
         return least, (f"breaks at {least:.2f} N < {load:.2f} N in "
                        f"{forces.direction.iloc[weakest]}")
@@ -161,8 +166,8 @@ def catalog_loads(objects: Any, rule: LoadRule) -> dict[str, ObjectLoad]:
         needs_mesh = rule.load is None and obj.mass is None
         try:
             out[obj.name] = object_load(obj, rule, build_mesh(obj) if needs_mesh else None)
-        except TipforgeError as exc:  # its plans failed on the same mesh and say why
-            out[obj.name] = ObjectLoad(obj.name, None, None, f"no mesh: {exc}"[:200])
+        except TipforgeError as exc:  # a mesh that fails fails its plans too, which say why
+            out[obj.name] = ObjectLoad(obj.name, None, None, f"no load: {exc}"[:200])
     return out
 
 

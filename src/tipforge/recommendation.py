@@ -48,9 +48,9 @@ from tipforge.errors import TipforgeError
 FLAT = "flat"
 
 #: HiGHS's relative optimality gap: 1e-7 of an objective of at most a few thousand objects is
-#: far below the half object that separates two coverages (:func:`margin_scale`) and leaves
-#: the margin exact to about 1e-7 of itself (its default, 1e-4, stops early by up to 30
-#: log₂ units of margin on the 300-object benchmark).
+#: far below the half object that separates two coverages (:func:`margin_scale`); the margin,
+#: weighed by ε, is then within 1e-7 × objective / ε log₂ units of the best (about 0.03 on
+#: the 300-object benchmark, 6e-5 of its margin; HiGHS's default 1e-4 would allow 30).
 MIP_GAP = 1e-7
 
 
@@ -238,7 +238,8 @@ def exact(problem: CoverProblem, mounts: int | None = None, prints: int | None =
           margin: bool = True) -> Choice:
     """The best choice, by one integer program (module doc): the most objects covered, then
     (with ``margin``) the most margin at that coverage. ``optimal`` says whether HiGHS proved
-    it optimal within ``MIP_GAP``: the coverage exactly, the margin to about 1e-7 of itself.
+    it optimal within ``MIP_GAP``: the coverage exactly, the margin to ``MIP_GAP`` × objective
+    / ε log₂ units.
     Without ``margin`` the choice has the most coverage and the margin that choice happens to
     have (a curve of coverage against the budget needs no more)."""
     check_budgets(problem.designs, mounts, prints)

@@ -244,7 +244,7 @@ SCHEMAS: dict[str, pa.Schema] = {
         doc="Which pair covers which object (tipforge.coverage): its plan feasible, free of "
             "the gripper, held at rest and resisting load_n (N) in every paper direction; "
             "mass_kg and where it came from (catalog, volume, hull volume; fixed: a given "
-            "load; no mesh: why the object has no load), the least break force over the "
+            "load; no load: why the object has none), the least break force over the "
             "paper directions (N), the margin least_break_n / load_n, and why a pair does "
             "not cover (empty where it does).",
     ),
@@ -648,6 +648,10 @@ def write_plan_parts(run_dir: str | Path, obj_name: str, pair: str,
     return path
 
 
+#: Tables computed from a run's plans, removed when its plans change.
+DERIVED_FROM_PLANS = ("physics_check", "coverage", "recommendation")
+
+
 def finished_plans(run_dir: str | Path) -> set[str]:
     """Part keys of the (object, pair) plans already written in ``run_dir``."""
     return {f.stem.removeprefix("plans__") for f in (Path(run_dir) / "parts").glob(
@@ -664,8 +668,10 @@ def merge_plans(run_dir: str | Path, keys: Sequence[str] | None = None) -> Path:
         raise StoreError(f"run {str(run_dir)!r} has no plan for {len(missing)} (object, pair) "
                          f"keys, e.g. {missing[0]!r}")
     path = Path(run_dir)
-    # a physics check is of the plans it simulated: new plans make it stale
-    (path / "physics_check.parquet").unlink(missing_ok=True)
+    # a physics check and a recommendation are of the plans they read: new plans make them
+    # stale (an evaluation makes its recommendation again once its plans are merged)
+    for derived in DERIVED_FROM_PLANS:
+        (path / f"{derived}.parquet").unlink(missing_ok=True)
     for table in (*PLAN_TABLES[1:], PLAN_TABLES[0]):
         tables = [read_table(parts, f"{table}__{k}", schema=table) for k in wanted]
         merged = pa.concat_tables(tables) if tables else rows_table(table, [])
