@@ -34,7 +34,7 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
                    ) -> dict[str, Any]:
     """The evaluate stage's tasks, wired: returns the evaluation's summary."""
     fingertips = run / "fingertips.parquet"
-    jobs = t.jobs.submit(benchmark, fingertips, params).result()
+    name, jobs = t.jobs.submit(benchmark, fingertips, params).result()
     futures = {t.plan_grasp.submit(fingertips, obj, pair, params, run_id=run.name): (obj, pair)
                for obj, pair in jobs}
     for done, fut in enumerate(as_completed(list(futures)), start=1):
@@ -42,10 +42,10 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
         # called, not submitted: the part is written now, in the flow's thread, instead of
         # queueing behind every plan still waiting for the task runner's workers
         message = persist.write_plan(run, obj, pair, fut.result(raise_on_failure=False),
-                                     params, run.name)
+                                     params, run.name, name)
         progress.step("plans", done, len(futures), message)
-    persist.merge_plans.submit(run, [store.part_key(obj.name, evaluation.pair_name(*pair))
-                                     for obj, pair in jobs]).result()
+    persist.merge_plans.submit(run, [store.part_key(obj.name, evaluation.pair_name(*pair), name)
+                                     for obj, pair in jobs], name).result()
     return r.evaluation_summary.submit(run).result()
 
 

@@ -45,6 +45,7 @@ from tipforge.defaults import DYNAMOMETER_LIMIT
 from tipforge.errors import TipforgeError
 from tipforge.gripper import GripperSpec
 from tipforge.runs import read_manifest
+from tipforge.runview import read_evaluated
 from tipforge.shapes import build_mesh
 
 #: Display budget: contact areas thinned to at most this many points each, so the report
@@ -58,7 +59,7 @@ def _table_or_none(run_dir: Path, name: str) -> pd.DataFrame | None:
     of another schema is an error naming its file (:func:`tipforge.store.read_table`)."""
     if not (Path(run_dir) / f"{name}.parquet").is_file():
         return None
-    return store.read_table(run_dir, name).to_pandas()
+    return read_evaluated(run_dir, name).to_pandas()
 
 
 def _json_for_script(obj: Any) -> str:

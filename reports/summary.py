@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from tipforge import store
+from tipforge.runview import read_evaluated
 from tipforge.stability import PAPER_DIRECTIONS
 
 
@@ -48,8 +49,8 @@ def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
     McNemar test at 5 % on the paired per-sample outcomes (:func:`robustness_verdicts`): wins,
     losses, no significant difference, and ties (identical outcomes) each counted. Only
     objects where both pairs have a grasp count."""
-    stab = store.read_table(run_dir, "stability").to_pandas()
-    rob = store.read_table(run_dir, "robustness").to_pandas()
+    stab = read_evaluated(run_dir, "stability").to_pandas()
+    rob = read_evaluated(run_dir, "robustness").to_pandas()
     if stab.empty:
         return []
     force = paper_break_force(stab)
@@ -71,7 +72,7 @@ def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
 
 def stability_summary(run_dir: Path) -> list[str]:
     """:func:`stability_wins` in words."""
-    if store.read_table(run_dir, "stability").num_rows == 0:
+    if read_evaluated(run_dir, "stability").num_rows == 0:
         return ["stability: no feasible grasp to test"]
     lines = [f"{r['pair']} beats flat-flat: break force on {r['break_force_wins']}/"
              f"{r['objects']} objects, robustness on {r['robustness_wins']}/"
@@ -91,7 +92,7 @@ def stability_summary(run_dir: Path) -> list[str]:
 
 def not_in_equilibrium(run_dir: Path) -> list[tuple[str, str]]:
     """The (object, pair) plans whose grasp has no rest position (tipforge.stability)."""
-    stab = store.read_table(run_dir, "stability").to_pandas()
+    stab = read_evaluated(run_dir, "stability").to_pandas()
     if "equilibrium" not in stab or stab.empty:
         return []
     bad = stab[stab.equilibrium == False].drop_duplicates(["object", "pair"])  # noqa: E712
@@ -100,8 +101,8 @@ def not_in_equilibrium(run_dir: Path) -> list[tuple[str, str]]:
 
 def evaluation_summary(run_dir: Path) -> dict[str, Any]:
     """Counts of the run's plans, the first failure and per-pair figures (for artifacts)."""
-    plans = store.read_table(run_dir, "plans").to_pandas()
-    stab = store.read_table(run_dir, "stability").to_pandas()
+    plans = read_evaluated(run_dir, "plans").to_pandas()
+    stab = read_evaluated(run_dir, "stability").to_pandas()
     force = paper_break_force(stab) if not stab.empty else None
     failed = plans[plans.status == "failed"]
     rows = []
@@ -146,7 +147,7 @@ def physics_agreement(run_dir: Path) -> dict[str, Any]:
     """:func:`tipforge.physics.agreement` over the run's ``physics_check`` table."""
     from tipforge.physics import agreement
 
-    return agreement(store.read_table(run_dir, "physics_check").to_pandas())
+    return agreement(read_evaluated(run_dir, "physics_check").to_pandas())
 
 
 def _names(names: Any, limit: int = 8) -> str:

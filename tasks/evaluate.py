@@ -23,9 +23,11 @@ def inputs(benchmark: str | None, planner: str, gripper: str | None) -> tuple[st
 
 @task(name="evaluation-jobs", cache_policy=NO_CACHE)
 def jobs(benchmark: str, fingertips_path: Path, params: evaluation.EvaluateParams
-         ) -> list[tuple[CatalogObject, tuple[str, str]]]:
-    """Every (object, pair) of the benchmark catalog to plan with the run's fingertips."""
-    return evaluation.evaluation_jobs(load_catalog(benchmark), fingertips_path, params)
+         ) -> tuple[str, list[tuple[CatalogObject, tuple[str, str]]]]:
+    """The benchmark catalog's name, and every (object, pair) of it to plan with the run's
+    fingertips."""
+    catalog = load_catalog(benchmark)
+    return catalog.name, evaluation.evaluation_jobs(catalog, fingertips_path, params)
 
 
 @task(name="plan-grasp", task_run_name="plan-{obj.name}-{pair[0]}-{pair[1]}", **COMPUTE)

@@ -96,19 +96,23 @@ def export_fingertip(run_dir: Path, name: str, fingertips_path: Path) -> list[Pa
 @task(name="write-plan", task_run_name="write-plan-{obj.name}-{pair[0]}-{pair[1]}", **IO)
 def write_plan(run_dir: Path, obj: Any, pair: tuple[str, str],
                outcome: dict[str, pa.Table] | BaseException, params: evaluation.EvaluateParams,
-               run_id: str) -> str:
-    """One (object, pair)'s part files (a failed plan is recorded with its reason); returns
-    the line of progress that says how it went."""
+               run_id: str, benchmark: str) -> str:
+    """One (object, pair)'s part files of the ``benchmark`` catalog (a failed plan is
+    recorded with its reason); returns the line of progress that says how it went."""
     tables = (evaluation.failed_plan_tables(obj, pair, params, str(outcome), run_id)
               if isinstance(outcome, BaseException) else outcome)
-    store.write_plan_parts(run_dir, obj.name, evaluation.pair_name(*pair), tables)
+    store.write_plan_parts(run_dir, obj.name, evaluation.pair_name(*pair), tables, benchmark)
     return evaluation.plan_message(obj.name, pair, tables)
 
 
 @task(name="merge-plans", **IO)
-def merge_plans(run_dir: Path, keys: list[str]) -> Path:
-    """The part files of the given (object, pair) keys as the run's plan tables."""
-    return store.merge_plans(run_dir, keys)
+def merge_plans(run_dir: Path, keys: list[str], benchmark: str) -> Path:
+    """The part files of the given keys as the ``benchmark`` catalog's rows of the run's plan
+    tables, beside every other catalog's."""
+    from tipforge.runview import earlier_benchmark
+
+    return store.merge_plans(run_dir, keys, benchmark,
+                             earlier_benchmark(runs.read_manifest(run_dir, settle=False)))
 
 
 @task(name="write-tables", **IO)

@@ -31,5 +31,12 @@ def simulate_object(run_dir: Path, obj_name: str, pairs: list[str]) -> list[dict
 
 @task(name="write-physics-check", retries=2, retry_delay_seconds=1, cache_policy=NO_CACHE)
 def write(run_dir: Path, rows: list[dict[str, Any]]) -> Path:
-    """The ``physics_check`` table of the run."""
-    return store.write_table(run_dir, "physics_check", store.rows_table("physics_check", rows))
+    """The ``physics_check`` rows of the run's last evaluated benchmark (the others' kept)."""
+    from tipforge.runs import read_manifest
+    from tipforge.runview import evaluated_benchmark
+
+    table = store.rows_table("physics_check", rows)
+    benchmark = evaluated_benchmark(read_manifest(run_dir, settle=False))
+    if benchmark is None:
+        return store.write_table(run_dir, "physics_check", table)
+    return store.replace_benchmark_rows(run_dir, "physics_check", table, benchmark)

@@ -11,6 +11,7 @@ from prefect.cache_policies import NO_CACHE
 
 from tipforge import coverage, recommendation, store
 from tipforge.catalog import load_catalog
+from tipforge.runview import read_evaluated
 
 
 # not cached: it reads the run's plans and stability tables, which its inputs do not name
@@ -19,8 +20,8 @@ def recommend(run_dir: Path, benchmark: str, rule: coverage.LoadRule, mounts: in
               prints: int | None) -> dict[str, pa.Table]:
     """The ``coverage`` and ``recommendation`` tables of the run for ``benchmark``'s
     objects."""
-    plans = store.read_table(run_dir, "plans").to_pandas()
-    stability = store.read_table(run_dir, "stability").to_pandas()
+    plans = read_evaluated(run_dir, "plans").to_pandas()
+    stability = read_evaluated(run_dir, "stability").to_pandas()
     objects = load_catalog(benchmark).objects
     coverage.check_evaluated(objects, plans, str(run_dir))
     frame = coverage.coverage(plans[plans.object.isin([o.name for o in objects])], stability,

@@ -267,7 +267,7 @@ def test_a_flat_scan_has_no_load_and_holds_nothing():
     sheet = trimesh.Trimesh(vertices=[[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0], [0.05, 0.05, 0]],
                             faces=[[0, 1, 2], [1, 3, 2]])
     obj = CatalogObject("sheet", {"type": "box"}, None)
-    with pytest.raises(CoverageError, match="encloses no volume .* give the object a mass"):
+    with pytest.raises(CoverageError, match=r"encloses no volume .* give the object a mass"):
         coverage.object_load(obj, LoadRule(), sheet)
     no_load = coverage.ObjectLoad("sheet", None, None, "no load: flat")
     plans = pd.DataFrame([plan("sheet", "I-I")])

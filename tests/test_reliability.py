@@ -103,10 +103,14 @@ def test_file_keys_are_bounded_and_never_shared(tmp_path):
     keys = [store.file_key(n) for n in names]
     assert len(set(keys)) == len(keys)
     assert all(len(k) <= store.FILE_KEY_TEXT + 11 and "/" not in k and k[0] != "." for k in keys)
-    for n in names[:4]:  # a plan part of each writes under the file system's 255-byte limit
-        path = store.write_table(tmp_path, f"plans__{store.part_key(n, 'I-II')}",
-                                 store.rows_table("plans", []), schema="plans")
-        assert path.is_file() and len(path.name.encode()) < 255
+    empty = {t: store.rows_table(t, []) for t in store.PLAN_TABLES}
+    for n in names[:4]:  # a plan part of each, on a benchmark of each name, writes under the
+        # file system's 255-byte limit (the benchmark's folder, then the object's files)
+        store.write_plan_parts(tmp_path, n, "I-II", empty, benchmark=n)
+    files = list((tmp_path / "parts").glob("**/*.parquet"))
+    assert len(files) == 4 * len(store.PLAN_TABLES)
+    assert all(len(part.encode()) < 255 for f in files for part in f.relative_to(tmp_path).parts)
+    assert store.finished_plans(tmp_path) == {store.part_key(n, "I-II", n) for n in names[:4]}
 
 
 def test_non_finite_vertices_name_the_object(tmp_path):

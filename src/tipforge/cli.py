@@ -558,15 +558,16 @@ def physics(
     flat pair and the designed pair of lowest median residual), and rebuild its report."""
     with _command():
         _prefect_environment(verbose)
-        from tipforge import evaluation, store
+        from tipforge import evaluation
         from tipforge.runs import read_manifest
+        from tipforge.runview import read_evaluated
 
         read_manifest(run_dir)
         if not (run_dir / "plans.parquet").is_file():
             raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge "
                                 f"evaluate` first")
         _check_physics()
-        evaluation.physics_pairs(store.read_table(run_dir, "plans").to_pandas(), pair)
+        evaluation.physics_pairs(read_evaluated(run_dir, "plans").to_pandas(), pair)
         _check_runner(runner, workers, dask_address)
         from flows.physics import physics as physics_flow
 
@@ -609,15 +610,16 @@ def recommend(
         _prefect_environment(verbose)
         from reports.summary import recommendation_lines
 
-        from tipforge import coverage, recommendation, store
+        from tipforge import coverage, recommendation
         from tipforge.runs import read_manifest
+        from tipforge.runview import read_evaluated
 
         manifest = read_manifest(run_dir)
         if not (run_dir / "plans.parquet").is_file():
             raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge run` or "
                                 f"`tipforge evaluate` first")
         coverage.LoadRule(load, safety_factor, density)  # its values checked before any work
-        plans = store.read_table(run_dir, "plans").to_pandas()
+        plans = read_evaluated(run_dir, "plans").to_pandas()
         designs = tuple(dict.fromkeys(t for t in (*plans.tip_a, *plans.tip_b)
                                       if t != recommendation.FLAT))
         recommendation.check_budgets(designs, mounts, print_)

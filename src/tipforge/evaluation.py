@@ -28,6 +28,7 @@ from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
 from tipforge.planner import PlannerParams, plan
 from tipforge.robustness import robustness
+from tipforge.runview import read_evaluated
 from tipforge.shapes import build_mesh
 from tipforge.stability import Holding, StabilityParams, pull_test
 from tipforge.training import object_seed
@@ -306,7 +307,7 @@ def physics_pairs(plans: Any, pairs: list[str] | None = None) -> list[str]:
 
 def physics_jobs(run_dir: Path, pairs: list[str] | None = None) -> list[tuple[str, list[str]]]:
     """(object, pairs) of the feasible plans the physics check simulates, per object."""
-    plans = store.read_table(run_dir, "plans").to_pandas()
+    plans = read_evaluated(run_dir, "plans").to_pandas()
     chosen = physics_pairs(plans, pairs)
     ok = plans[(plans.status == "ok") & plans.pair.isin(chosen)]
     return [(obj, list(g.pair)) for obj, g in ok.groupby("object", sort=False)]
@@ -323,8 +324,8 @@ def physics_object(run_dir: Path, obj_name: str, pairs: list[str]) -> list[dict[
     catalog = load_catalog(manifest["catalogs"]["benchmark"]["path"])
     mesh = build_mesh(catalog[obj_name])
     designs = store.load_designs(Path(run_dir) / "fingertips.parquet")
-    plans = store.read_table(run_dir, "plans").to_pandas()
-    stab = store.read_table(run_dir, "stability").to_pandas()
+    plans = read_evaluated(run_dir, "plans").to_pandas()
+    stab = read_evaluated(run_dir, "stability").to_pandas()
     recorded = manifest.get("parameters", {}).get("evaluate", {}).get("stability")
     sp = StabilityParams(**recorded) if isinstance(recorded, dict) else StabilityParams()
     parts = physics.object_parts(mesh)
