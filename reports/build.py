@@ -45,7 +45,7 @@ from tipforge.defaults import DYNAMOMETER_LIMIT
 from tipforge.errors import TipforgeError
 from tipforge.gripper import GripperSpec
 from tipforge.runs import read_manifest
-from tipforge.runview import read_evaluated
+from tipforge.runview import benchmark_counts, evaluated_benchmark, read_evaluated
 from tipforge.shapes import build_mesh
 
 #: Display budget: contact areas thinned to at most this many points each, so the report
@@ -185,6 +185,7 @@ def _thin(points: np.ndarray, limit: int) -> np.ndarray:
 def _summary(page: _Page, manifest: dict[str, Any], plans: pd.DataFrame | None,
              fingertips: pd.DataFrame | None) -> None:
     page.h2("Run summary", "summary")
+    _benchmarks(page, manifest)
     rows = []
     for k, stage in enumerate(manifest.get("stages", [])):
         cats = stage.get("catalogs") or {"": {}}
@@ -240,6 +241,20 @@ def _summary(page: _Page, manifest: dict[str, Any], plans: pd.DataFrame | None,
         big = plans[plans.status == "too large"].drop_duplicates("object")
         page.p(f"{len(big)} objects were not planned: " + "; ".join(
             f"{o}: {m}" for o, m in zip(big.object, big.message, strict=True)) + ".")
+
+
+def _benchmarks(page: _Page, manifest: dict[str, Any]) -> None:
+    """Which of the run's evaluations the page shows, where it holds several."""
+    counts = benchmark_counts(page.run_dir)
+    if len(counts) < 2:
+        return
+    shown = evaluated_benchmark(manifest)
+    others = ", ".join(f"{name or 'an earlier one'} ({n} plans)"
+                       for name, n in counts.items() if name != shown)
+    page.p(f"This run was evaluated on several benchmark catalogs; the page shows the last, "
+           f"{shown} ({counts.get(shown or '', 0)} plans). Its tables keep the others' rows "
+           f"too (column benchmark): {others}; `tipforge evaluate RUN --benchmark F` on one of "
+           f"them shows it here again (its plans come from the cache).", "benchmarks")
 
 
 def _primitives(page: _Page, areas: pd.DataFrame | None, elbow: pd.DataFrame | None,

@@ -633,3 +633,30 @@ def _sweep_runs(sweep_dir: Path) -> list[Any]:
         runs = client.read_flow_runs(flow_filter=FlowFilter(name=FlowFilterName(any_=["k-sweep"])),
                                      limit=50)
     return [r for r in runs if str(r.parameters.get("sweep_dir")) == str(sweep_dir)]
+
+
+def test_a_second_benchmark_keeps_the_first_catalogs_rows(pipeline_run: PipelineRun,
+                                                           tmp_path: Path):
+    run = tmp_path / pipeline_run.run_dir.name
+    shutil.copytree(pipeline_run.run_dir, run)
+    first = store.read_table(run, "plans").to_pandas()
+    (tmp_path / "other.yaml").write_text(
+        "catalog: other\nobjects:\n  - name: pill\n"
+        "    shape: {type: capsule, radius: 0.02, height: 0.05}\n")
+    result = CliRunner().invoke(app, ["evaluate", str(run), "--benchmark",
+                                      str(tmp_path / "other.yaml"), "--pair", "I-I",
+                                      *FLOW_EVALUATE_ARGS])
+    assert result.exit_code == 0, result.output
+    plans = store.read_table(run, "plans").to_pandas()
+    kept = plans[plans.benchmark == "small"]
+    cols = [c for c in first.columns if c != "benchmark"]
+    assert kept[cols].reset_index(drop=True).equals(first[cols].reset_index(drop=True))
+    new = plans[plans.benchmark == "other"]
+    assert sorted(new.pair) == ["I-I", "flat-flat"] and set(new.object) == {"pill"}
+    for table in ("stability", "robustness", "plan_points"):
+        got = set(store.read_table(run, table).to_pandas().benchmark)
+        assert "small" in got or table == "plan_points", table
+    # the page and the summaries are of the last evaluation, and say the other is kept
+    html = (run / "report.html").read_text()
+    assert "evaluated on several benchmark catalogs" in html and "small (21 plans)" in html
+    assert summary.evaluation_summary(run)["plans"] == 2
