@@ -33,7 +33,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -43,6 +43,8 @@ from scipy.sparse import coo_matrix
 from tipforge.checks import FloatArray
 from tipforge.defaults import DEFAULT_MOUNTS, DEFAULT_PRINTS
 from tipforge.errors import TipforgeError
+
+T = TypeVar("T")
 
 #: The fingertip every gripper has: never printed, free in every budget.
 FLAT = "flat"
@@ -199,38 +201,44 @@ def greedy(problem: CoverProblem, mounts: int | None = None,
     stops when a step adds nothing."""
     check_budgets(problem.designs, mounts, prints)
     if prints is not None and mounts is None:
-        printed: set[str] = set()
-        current = choice_of(problem, _allowed(problem, printed))
-        for _ in range(prints):
-            options = [(choice_of(problem, _allowed(problem, printed | {d})), d)
-                       for d in problem.designs if d not in printed]
-            if not options:
-                break
-            best, design = max(options, key=lambda s: _key(s[0]))
-            if _key(best) <= _key(current):
-                break
-            printed.add(design)
-            current = best
-        return current
+        return _greedy_prints(problem, prints)
+    return _greedy_pairs(problem, len(problem.pairs) if mounts is None else mounts, prints)
+
+
+def _best_step(current: Choice, options: list[tuple[Choice, T]]) -> tuple[Choice, T] | None:
+    """The option (its choice, what it adds) that gains most over ``current``; None where
+    none gains."""
+    if not options:
+        return None
+    best = max(options, key=lambda s: _key(s[0]))
+    return best if _key(best[0]) > _key(current) else None
+
+
+def _greedy_prints(problem: CoverProblem, prints: int) -> Choice:
+    printed: set[str] = set()
+    current = choice_of(problem, _allowed(problem, printed))
+    for _ in range(prints):
+        step = _best_step(current, [(choice_of(problem, _allowed(problem, printed | {d})), d)
+                                    for d in problem.designs if d not in printed])
+        if step is None:
+            break
+        current = step[0]
+        printed.add(step[1])
+    return current
+
+
+def _greedy_pairs(problem: CoverProblem, budget: int, prints: int | None) -> Choice:
     chosen: list[int] = []
     current = choice_of(problem, chosen)
-    budget = len(problem.pairs) if mounts is None else mounts
     while len(chosen) < budget:
-        steps = []
-        for p in range(len(problem.pairs)):
-            if p in chosen:
-                continue
-            c = choice_of(problem, [*chosen, p])
-            needs = {t for q in [*chosen, p] for t in problem.pairs[q] if t != FLAT}
-            if prints is None or len(needs) <= prints:
-                steps.append((c, p))
-        if not steps:
+        options = [(choice_of(problem, [*chosen, p]), p) for p in range(len(problem.pairs))
+                   if p not in chosen and (prints is None or len(
+                       {t for q in [*chosen, p] for t in problem.pairs[q] if t != FLAT}) <= prints)]
+        step = _best_step(current, options)
+        if step is None:
             break
-        best, pair = max(steps, key=lambda s: _key(s[0]))
-        if _key(best) <= _key(current):
-            break
-        chosen.append(pair)
-        current = best
+        current = step[0]
+        chosen.append(step[1])
     return current
 
 
