@@ -514,7 +514,7 @@ def _stability(page: _Page, run_dir: Path) -> None:
     force = summary.paper_break_force(stab)
     objects, pairs = list(force.index), list(force.columns)
     fig = go.Figure([go.Bar(x=objects, y=force[p], name=p) for p in pairs])
-    fig.add_hline(y=30.0, line_dash="dash", line_color="black",
+    fig.add_hline(y=DYNAMOMETER_LIMIT, line_dash="dash", line_color="black",
                   annotation_text="dynamometer limit 30 N")
     fig.update_layout(barmode="group", title="Break force of the planned grasps: minimum over "
                       "±X^F, ±Z^F (model, uncapped)", yaxis_title="N", height=420)
@@ -523,7 +523,7 @@ def _stability(page: _Page, run_dir: Path) -> None:
                 "friction with elastic stick, a force-controlled gripper.")
     page.write_svg("break_force", svg.grouped_bars(
         objects, {p: [None if pd.isna(v) else float(v) for v in force[p]] for p in pairs},
-        "Break force (min over ±X, ±Z, uncapped)", "N", hline=30.0))
+        "Break force (min over ±X, ±Z, uncapped)", "N", hline=DYNAMOMETER_LIMIT))
     capped = force.clip(upper=DYNAMOMETER_LIMIT)
     fig = go.Figure([go.Bar(x=objects, y=capped[p], name=p) for p in pairs])
     fig.update_layout(barmode="group", title="Fig 13 the paper's way: break force as its "

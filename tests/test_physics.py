@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow
 
 def test_flat_pads_on_a_face_resist_two_mu_f_in_both_models():
     params = StabilityParams(mu=0.5)
-    sim = physics.pull_test(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+X", "-Y"))
+    sim = physics.simulate_pull(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+X", "-Y"))
     model = model_pull(BOX, BOX_GRASP, FLAT, FLAT, params)
     for d in ("+X", "-Y"):
         assert sim.force[d] == pytest.approx(2 * params.mu * params.grip_force, rel=0.05)
@@ -29,7 +29,7 @@ def test_flat_pads_on_a_face_resist_two_mu_f_in_both_models():
 
 def test_without_friction_neither_model_holds_in_plane():
     params = StabilityParams(mu=0.0)
-    sim = physics.pull_test(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+X",))
+    sim = physics.simulate_pull(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+X",))
     assert sim.force["+X"] < 0.05 * 2 * 0.5 * params.grip_force  # the ramp's resolution
     assert model_pull(BOX, BOX_GRASP, FLAT, FLAT, params).force["+X"] < 1e-3
 
@@ -38,7 +38,7 @@ def test_flat_pads_hold_two_f_along_the_closing_axis_in_both_models():
     """The stiffly coupled, force-controlled fingers: pulled along ±Z^F the far pad unloads at
     F - P/2, so both models hold 2F (the soft default coupling gave way at about 2 N)."""
     params = StabilityParams()
-    sim = physics.pull_test(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+Z", "-Z"))
+    sim = physics.simulate_pull(BOX, BOX_GRASP, FLAT, FLAT, params, directions=("+Z", "-Z"))
     model = model_pull(BOX, BOX_GRASP, FLAT, FLAT, params)
     for d in ("+Z", "-Z"):
         assert sim.force[d] == pytest.approx(2 * params.grip_force, rel=0.05)
@@ -55,11 +55,11 @@ def test_a_grooved_pair_holds_a_cylinder_along_its_axis_in_both_models():
     tip = groove(1.0)
     params = StabilityParams()
     closed = 2 * params.mu * params.grip_force * np.sqrt(1 + trough_tangent_slope(tip, 0.01)**2)
-    sim = physics.pull_test(cyl, grasp, tip, tip, params, directions=("+Y",)).force["+Y"]
+    sim = physics.simulate_pull(cyl, grasp, tip, tip, params, directions=("+Y",)).force["+Y"]
     model = model_pull(cyl, grasp, tip, tip, params).force["+Y"]
     assert sim == pytest.approx(closed, rel=0.10)
     assert model == pytest.approx(closed, rel=0.10)
-    flat_sim = physics.pull_test(cyl, grasp, FLAT, FLAT, params, directions=("+Y",)).force["+Y"]
+    flat_sim = physics.simulate_pull(cyl, grasp, FLAT, FLAT, params, directions=("+Y",)).force["+Y"]
     assert sim > 1.2 * flat_sim
 
 
@@ -83,7 +83,7 @@ def test_a_curved_pad_on_a_flat_face_holds_what_flat_pads_do_in_both_models():
     along the pad's normal, said about 38 N; MuJoCo said 20)."""
     cap = _cap()
     params = StabilityParams()
-    sim = physics.pull_test(BOX, BOX_GRASP, cap, cap, params, directions=("+X",)).force["+X"]
+    sim = physics.simulate_pull(BOX, BOX_GRASP, cap, cap, params, directions=("+X",)).force["+X"]
     model = model_pull(BOX, BOX_GRASP, cap, cap, params).force["+X"]
     for f in (sim, model):
         assert f == pytest.approx(2 * params.mu * params.grip_force, rel=0.06)
@@ -98,7 +98,7 @@ def test_an_object_grasped_off_its_centre_of_mass_turns_in_both_models():
     params = StabilityParams()
     limit = 2 * params.mu * params.grip_force * TIP.width * (
         np.sqrt(2) + np.log(1 + np.sqrt(2))) / 6 / 0.06
-    sim = physics.pull_test(bar, grasp, FLAT, FLAT, params, directions=("+Y",)).force["+Y"]
+    sim = physics.simulate_pull(bar, grasp, FLAT, FLAT, params, directions=("+Y",)).force["+Y"]
     model = model_pull(bar, grasp, FLAT, FLAT, params)
     assert model.force["+Y"] == pytest.approx(limit, rel=0.15)
     assert sim == pytest.approx(limit, rel=0.25)

@@ -262,7 +262,8 @@ def _heuristic(g: FloatArray, k: int, restarts: int, gen: np.random.Generator,
             best, best_cost = lab, cost
         if time.perf_counter() > deadline and r > 0:
             break
-    assert best is not None
+    if best is None:  # the loop runs at least once (r = 0 never breaks)
+        raise RuntimeError("clustering: the restarts produced no assignment")
     return best, steps
 
 

@@ -262,9 +262,3 @@ def training_objects(catalog: Catalog) -> list[CatalogObject]:
         raise TipforgeError(f"training catalog {str(catalog.path)!r} has no object with example "
                             f"grasps")
     return objects
-
-
-def fingertip_names(fingertips_path: Path) -> list[str]:
-    """The fingertips of a ``fingertips`` table, designed ones first, then flat."""
-    return store.read_table_at(fingertips_path, "fingertips").column(
-        "fingertip").to_pylist()

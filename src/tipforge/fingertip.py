@@ -608,7 +608,6 @@ def design(
                   f"the smooth fit (eq. 10 +{chosen.value - best.best.value:.3g} mm²)")
     if chosen.value > fit_eval.value:  # cannot happen: the fit is a start, solving only descends
         chosen, status, converged = fit_eval, "bounded least-squares fit (no start beat it)", True
-    assert chosen.value <= fit_eval.value
     if strict and not converged:
         raise FingertipError(f"fingertip design did not converge: {status}")
     gam = chosen.gam[np.argsort(order)]  # back to the input order

@@ -326,10 +326,11 @@ def _ramp(scene: _Scene, e: FloatArray, params: PhysicsParams) -> float:
     return params.max_force
 
 
-def pull_test(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
-              stability: StabilityParams | None = None, params: PhysicsParams | None = None,
-              directions: tuple[str, ...] = DIRECTIONS,
-              parts: list[FloatArray] | None = None) -> PhysicsPull:
+def simulate_pull(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
+                  stability: StabilityParams | None = None,
+                  params: PhysicsParams | None = None,
+                  directions: tuple[str, ...] = DIRECTIONS,
+                  parts: list[FloatArray] | None = None) -> PhysicsPull:
     """The pull test of :func:`tipforge.stability.pull_test` in MuJoCo (module doc): the same
     grasp, grip force and μ, directions in the first finger's frame. ``parts``: the object's
     convex parts if already decomposed (:func:`object_parts`)."""
@@ -393,7 +394,7 @@ def check_rows(mesh: trimesh.Trimesh, obj: str, plan: dict[str, Any],
     t0 = time.perf_counter()
     grasp = grasp_from_arrays(plan["c1"], plan["c2"], plan["n1"], plan["n2"], plan["pointing"],
                               bool(plan["swapped"]))
-    sim = pull_test(mesh, grasp, designs[plan["tip_a"]], designs[plan["tip_b"]], stability,
+    sim = simulate_pull(mesh, grasp, designs[plan["tip_a"]], designs[plan["tip_b"]], stability,
                     params, directions, parts)
     seconds = (time.perf_counter() - t0) / len(directions)
     return [{"object": obj, "pair": plan["pair"], "direction": d,

@@ -446,7 +446,8 @@ class _Collisions:
         scene, level, t = self.scene, self.level, len(self.level.ts)
         p, q = index // t, index % t
         spec, dist = scene.params.gripper, scene.distance
-        assert spec is not None and dist is not None
+        if spec is None or dist is None:  # only the realistic mode, which has both, asks
+            raise RuntimeError("planner: the gripper's check needs a gripper and a distance")
         s_a, s_b = scene.standoffs
         out = collision_free(spec, dist, level.pairs.c1[p], level.pairs.c2[p],
                              level.pointing[p, q], np.where(swapped, s_b, s_a),
