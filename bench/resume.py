@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -80,21 +81,24 @@ def evaluate(run: Path, bench: Path, env: dict[str, str], kill_at: float | None 
     proc = subprocess.Popen([TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), *ARGS],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             cwd=ROOT, start_new_session=True, text=True)
-    first: float | None = None
-    assert proc.stdout is not None
-    os.set_blocking(proc.stdout.fileno(), False)
-    buffer = ""
+    first: list[float] = []
+
+    def read() -> None:  # the command's output, line by line, as it comes
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if not first and line.startswith("  plans "):
+                first.append(time.perf_counter() - t0)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
     while proc.poll() is None:
-        chunk = proc.stdout.read() or ""
-        buffer += chunk
-        if first is None and "  plans " in buffer:
-            first = time.perf_counter() - t0
         if kill_at is not None and time.perf_counter() - t0 >= kill_at:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
             break
         time.sleep(0.2)
-    return time.perf_counter() - t0, first, proc.returncode
+    reader.join(10)
+    return time.perf_counter() - t0, (first[0] if first else None), proc.returncode
 
 
 def plan_states(run: Path, env: dict[str, str]) -> dict[str, int]:
@@ -132,8 +136,10 @@ def main() -> None:
         try:
             bench = base / "two-hundred.yaml"
             catalog(bench)
-            subprocess.run([TIPFORGE, "design", "--runs-root", str(base / "runs")], env=env,
-                           check=True, capture_output=True, cwd=ROOT)
+            made = subprocess.run([TIPFORGE, "design", "--runs-root", str(base / "runs")],
+                                  env=env, capture_output=True, text=True, cwd=ROOT)
+            if made.returncode:
+                raise SystemExit(f"design failed:\n{made.stdout}\n{made.stderr}")
             (designed,) = (base / "runs").glob("run-*")
             full, killed = base / "full", base / "killed"
             shutil.copytree(designed, full)

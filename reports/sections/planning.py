@@ -1,0 +1,123 @@
+"""The report's planning on novel objects (Fig 5, 10, 11): residuals, and every plan's picture
+with its fingertips and gripper."""
+
+from __future__ import annotations
+
+from html import escape
+from pathlib import Path
+from typing import Any
+from urllib.parse import quote
+
+import pandas as pd
+import plotly.graph_objects as go
+
+from reports import grasps, render, svg
+from reports.page import (
+    VIEWER,
+    Page,
+    fmt,
+)
+from tipforge import store
+from tipforge.catalog import load_catalog
+from tipforge.errors import TipforgeError
+from tipforge.gripper import GripperSpec
+from tipforge.shapes import build_mesh
+
+
+def section(page: Page, plans: pd.DataFrame | None, points: pd.DataFrame | None,
+              manifest: dict[str, Any]) -> None:
+    page.h2("Planning on novel objects (Fig 5, Fig 10, Fig 11)", "planning")
+    if plans is None or points is None:
+        page.missing("No grasp planning in this run: the plans table is missing.")
+        return
+    ok = plans[plans.status == "ok"]
+    objects = list(dict.fromkeys(plans.object))
+    pairs = list(dict.fromkeys(plans.pair))
+    wide = plans.pivot_table(index="object", columns="pair", values="rms_mm").reindex(
+        index=objects, columns=pairs)
+    fig = go.Figure([go.Bar(x=objects, y=wide[p], name=p) for p in pairs])
+    fig.update_layout(barmode="group", title="Planner residual per object and fingertip pair "
+                      "(RMS height error per finger, √(cost/2))", yaxis_title="mm",
+                      height=400)
+    page.figure(fig, "planner_residuals", wide.reset_index(),
+                "Missing bars: no feasible grasp (or a failed object), see the summary.")
+    page.write_svg("planner_residuals", svg.grouped_bars(
+        objects, {p: [None if pd.isna(v) else float(v) for v in wide[p]] for p in pairs},
+        "Fig 11: planner residuals", "RMS height error (mm)"))
+    catalog = _benchmark_catalog(page, manifest)
+    designs = (store.load_designs(page.run_dir / "fingertips.parquet")
+               if (page.run_dir / "fingertips.parquet").is_file() else {})
+    gripper = _recorded_gripper(manifest)
+    page.parts.append(VIEWER)
+    page.p("Each picture (Fig 10): the object (grey) and, drawn over it, the fingertip on c1 "
+           "(blue: the pair's first fingertip, tip_a) and on c2 (red), the gripper's rigid "
+           "bodies closed onto them (translucent), the two contacts (black) and the contacts of "
+           "the feasible lines searched per level (Fig 5: yellow, orange, red). The camera looks "
+           "across the object's first grasp, palm at the top. \"Open in 3-D\" loads the "
+           "object's interactive view into one viewer.")
+    for obj in objects:
+        key = store.file_key(obj)
+        page.parts.append(f'<h3 id="obj-{escape(key)}">{escape(obj)}</h3>')
+        rows = ok[ok.object == obj]
+        others = plans[(plans.object == obj) & (plans.status != "ok")]
+        if len(others):
+            page.p("No grasp: " + ", ".join(f"{p} ({s})" for p, s in
+                                            zip(others.pair, others.status, strict=True)) + ".")
+        if rows.empty:
+            continue
+        mesh = None
+        if catalog is not None and obj in catalog.names:
+            try:
+                mesh = build_mesh(catalog[obj])
+            except TipforgeError as exc:
+                page.missing(f"Mesh of {obj} cannot be built: {exc}")
+        missing = [t for r in rows.itertuples() for t in (r.tip_a, r.tip_b) if t not in designs]
+        if mesh is None or missing:
+            page.missing(f"No pictures of {obj}: " + (f"fingertips {sorted(set(missing))} are "
+                         "not in the run's designs" if missing else "its mesh is not available"))
+            continue
+        searched = points[points.object == obj]
+        pictures = grasps.object_pictures(mesh, obj, rows, designs, gripper, searched)
+        page.write_grasp(key, pictures.object_svg)
+        back = escape(quote(f"figures/grasps/{key}.svg"))
+        tiles = []
+        for r in rows.itertuples():
+            name = f"{key}__{store.file_key(r.pair)}"
+            page.write_grasp(name, pictures.pair_svgs[r.pair])
+            src = escape(quote(f"figures/grasps/{name}.svg"))
+            size = f'width="{render.SIZE[0]}" height="{render.SIZE[1]}"'
+            tiles.append(f'<figure class="grasp" id="plan-{escape(name)}"><div class="stack">'
+                         f'<img src="{back}" loading="lazy" {size} alt="{escape(obj)}">'
+                         f'<img src="{src}" loading="lazy" {size} '
+                         f'alt="{escape(obj)} × {escape(r.pair)}"></div><figcaption>'
+                         f"{escape(r.pair)}: {r.rms_mm:.3f} mm RMS, opening "
+                         f"{fmt(None if pd.isna(r.opening) else r.opening * 1e3)} mm"
+                         "</figcaption></figure>")
+        page.parts.append('<div class="grasps">' + "".join(tiles) + "</div>")
+        spec = grasps.viewer_figure(mesh, obj, rows, designs, searched)
+        script = page.write_viewer(key, spec)
+        page.parts.append(f'<button class="view3d" data-src="{escape(quote(script))}" '
+                          f'data-key="{escape(key)}">Open {escape(obj)} in 3-D</button>')
+        cols = ["pair", "tip_a", "tip_b", "swapped", "cost", "rms_mm", "c1", "c2", "seconds"]
+        page.data(f"plan_{key}", rows[cols])
+
+
+def _benchmark_catalog(page: Page, manifest: dict[str, Any]) -> Any:
+    """The benchmark catalog the last evaluation read (its meshes draw the pictures)."""
+    cat_path = manifest.get("catalogs", {}).get("benchmark", {}).get("path")
+    if cat_path and Path(cat_path).is_file():
+        try:
+            return load_catalog(cat_path)
+        except TipforgeError as exc:
+            page.missing(f"Benchmark catalog {cat_path} cannot be read: {exc}")
+            return None
+    page.missing(f"Benchmark catalog {cat_path!r} is not available: the pictures of the "
+                 "planned grasps need its meshes.")
+    return None
+
+
+def _recorded_gripper(manifest: dict[str, Any]) -> GripperSpec | None:
+    """The gripper the last evaluation planned with, as its manifest recorded it."""
+    record = (manifest.get("parameters", {}).get("evaluate", {}).get("planner", {})
+              .get("gripper"))
+    return GripperSpec.from_dict(record) if isinstance(record, dict) else None
