@@ -45,9 +45,13 @@ def test_the_core_imports_one_way():
         text = (CORE / f"{name.removeprefix('tipforge.') or '__init__'}.py").read_text() \
             if name != "tipforge" else (CORE / "__init__.py").read_text()
         for node in ast.walk(ast.parse(text)):
-            if isinstance(node, ast.ImportFrom) and node.module and name != "tipforge.cli":
-                assert node.module.split(".")[0] not in ("flows", "tasks", "reports", "prefect"), \
-                    (name, node.module)
+            if name == "tipforge.cli":
+                continue
+            modules = ([node.module] if isinstance(node, ast.ImportFrom) and node.module else
+                       [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            for module in modules:  # `from prefect import x` and `import prefect` alike
+                assert module.split(".")[0] not in ("flows", "tasks", "reports", "prefect"), \
+                    (name, module)
 
 
 @pytest.mark.slow

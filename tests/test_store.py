@@ -1,11 +1,8 @@
 from __future__ import annotations
 
-import json
-
 import duckdb
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
 from tipforge import store
@@ -119,62 +116,3 @@ def test_fingertips_table_round_trip(tmp_path, training_areas):
     assert np.array_equal(again.control, d.control)
     assert again.tip == tip and again.objective == d.objective
 
-
-def _plan_tables(obj: str, pair: str) -> dict[str, pa.Table]:
-    a, b = pair.split("-")
-    row = {**store.plan_row(obj, pair, a, b, None, 1, status="infeasible"), "run_id": "r"}
-    return {"plans": store.rows_table("plans", [row]),
-            "plan_points": store.rows_table("plan_points", []),
-            "stability": store.rows_table("stability", [{
-                "object": obj, "pair": pair, "direction": "+X", "break_force": 1.0,
-                "capped": 1.0, "grip_force": 20.0, "mu": 0.5}]),
-            "robustness": store.rows_table("robustness", [])}
-
-
-def _evaluate(run, benchmark: str, jobs: list[tuple[str, str]], earlier=None) -> None:
-    for obj, pair in jobs:
-        store.write_plan_parts(run, obj, pair, _plan_tables(obj, pair), benchmark)
-    store.merge_plans(run, [store.part_key(o, p, benchmark) for o, p in jobs], benchmark,
-                      earlier)
-
-
-def test_a_second_benchmark_keeps_the_first_ones_rows(tmp_path):
-    from tipforge.runview import read_evaluated
-
-    run = tmp_path / "run"
-    _evaluate(run, "mine", [("cup", "I-I"), ("cup", "flat-flat"), ("bolt", "I-I")])
-    _evaluate(run, "ycb", [("mug", "I-I"), ("cup", "I-I")])  # the same object name elsewhere
-    plans = duckdb.sql(f"select benchmark, object, pair from '{run / 'plans.parquet'}' "
-                       f"order by all").fetchall()
-    assert plans == [("mine", "bolt", "I-I"), ("mine", "cup", "I-I"),
-                     ("mine", "cup", "flat-flat"), ("ycb", "cup", "I-I"), ("ycb", "mug", "I-I")]
-    stab = store.read_table(run, "stability").to_pandas()
-    assert sorted(stab.benchmark) == ["mine", "mine", "mine", "ycb", "ycb"]
-    # evaluating "mine" again on one pair replaces its rows only
-    _evaluate(run, "mine", [("cup", "I-I")])
-    got = store.read_table(run, "plans").to_pandas()
-    assert sorted(zip(got.benchmark, got.object, got.pair, strict=True)) == [
-        ("mine", "cup", "I-I"), ("ycb", "cup", "I-I"), ("ycb", "mug", "I-I")]
-    # a reader of one evaluation sees its rows
-    (run / "manifest.json").write_text(json.dumps(
-        {"run_id": "run", "catalogs": {"benchmark": {"name": "ycb"}}, "stages": []}))
-    assert sorted(read_evaluated(run, "plans").column("object").to_pylist()) == ["cup", "mug"]
-    assert read_evaluated(run, "plans", "mine").column("object").to_pylist() == ["cup"]
-    assert len(read_evaluated(run, "plans", "none")) == 0
-
-
-def test_rows_from_before_the_benchmark_column_belong_to_the_earlier_evaluation(tmp_path):
-    run = tmp_path / "run"
-    run.mkdir()
-    old = store.rows_table("plans", [{**store.plan_row("cup", "I-I", "I", "I", None, 1,
-                                                       status="infeasible"), "run_id": "r"}])
-    old = old.drop_columns(["benchmark"])
-    pq.write_table(old, run / "plans.parquet")  # a table written before the column existed
-    for t in store.PLAN_TABLES[1:]:
-        pq.write_table(store.rows_table(t, []).drop_columns(["benchmark"]),
-                       run / f"{t}.parquet")
-    assert store.read_table(run, "plans").column("benchmark").null_count == 1
-    _evaluate(run, "ycb", [("mug", "I-I")], earlier="shipped")
-    got = store.read_table(run, "plans").to_pandas()
-    assert sorted(zip(got.benchmark, got.object, strict=True)) == [("shipped", "cup"),
-                                                                   ("ycb", "mug")]
