@@ -113,16 +113,23 @@ def plan_states(run: Path, env: dict[str, str]) -> dict[str, int]:
         "    runs = [r for r in c.read_flow_runs(flow_filter=FlowFilter(name=FlowFilterName("
         "any_=['evaluate'])), sort=FlowRunSort.START_TIME_DESC, limit=20)"
         f" if r.parameters.get('run_dir') == {str(run)!r}]\n"
-        "    tasks = c.read_task_runs(task_run_filter=TaskRunFilter(flow_run_id="
+        "    tasks, offset = [], 0\n"
+        "    while True:\n"  # the API returns at most 200 a page
+        "        page = c.read_task_runs(task_run_filter=TaskRunFilter(flow_run_id="
         "TaskRunFilterFlowRunId(any_=[runs[0].id]), name=TaskRunFilterName(like_='plan-')),"
-        " limit=1000)\n"
+        " limit=200, offset=offset)\n"
+        "        tasks += page\n"
+        "        offset += 200\n"
+        "        if len(page) < 200:\n"
+        "            break\n"
         "    out = {}\n"
         "    for t in tasks:\n"
         "        if t.name.startswith('plan-') and t.state is not None:\n"
         "            out[t.state.name] = out.get(t.state.name, 0) + 1\n"
         "    print(json.dumps(out))\n")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if out.returncode:
+        raise SystemExit(f"reading the task runs failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
