@@ -127,56 +127,76 @@ def picture(layers: Sequence[Layer], basis: np.ndarray, frame: Framing | None = 
         if len(allp) == 0:
             return _svg(w, h, title, [], [], background)
         frame = framing(allp, basis, size)
-    mid, scale = frame.mid, frame.scale
-
-    def screen(p: np.ndarray) -> np.ndarray:
-        s = p.reshape(-1, 3) @ basis.T
-        xy = np.column_stack([w / 2 + (s[:, 0] - mid[0]) * scale,
-                              h / 2 - (s[:, 1] - mid[1]) * scale])
-        return xy.reshape(*p.shape[:-1], 2)
-
     items: list[tuple[bool, float, str, str]] = []  # (overlay, depth, class, path or element)
     styles: list[str] = []
     for li, lay in enumerate(layers):
-        top = lay.overlay
-        if len(lay.faces):
-            t = np.asarray(lay.faces, dtype=np.float64)
-            normal = np.cross(t[:, 1] - t[:, 0], t[:, -1] - t[:, 0])
-            length = np.linalg.norm(normal, axis=1)
-            keep = length > 0
-            t, normal = t[keep], normal[keep] / length[keep, None]
-            facing = normal @ basis[2]
-            if lay.closed:
-                t, facing = t[facing > 0], facing[facing > 0]
-            level = np.minimum((np.abs(facing) * SHADES).astype(int), SHADES - 1)
-            depth = t.mean(axis=1) @ basis[2]
-            xy = screen(t)
-            for k in range(len(t)):
-                items.append((top, float(depth[k]), f"c{li}s{level[k]}", _path(xy[k])))
-            styles += [f".c{li}s{v}{{{_css(lay.colour, v, lay.opacity)}}}"
-                       for v in sorted(set(level.tolist()))]
-        if len(lay.segments):
-            s = np.asarray(lay.segments, dtype=np.float64)
-            depth = s.mean(axis=1) @ basis[2]
-            xy = np.rint(screen(s)).astype(int)
-            styles.append(f".c{li}l{{stroke:{lay.colour};stroke-width:1.6}}")
-            for k in range(len(s)):
-                (x0, y0), (x1, y1) = xy[k]
-                items.append((top, float(depth[k]) + 1e-9, f"c{li}l",
-                              f"M{x0} {y0}L{x1} {y1}"))
-        if len(lay.points):  # dots: zero-length strokes with round caps, ~10 bytes each
-            p = np.asarray(lay.points, dtype=np.float64)
-            depth = p @ basis[2]
-            xy = np.rint(screen(p)).astype(int)
-            styles.append(f".c{li}p{{fill:none;stroke:{lay.colour};stroke-linecap:round;"
-                          f"stroke-width:{2 * lay.radius:g}}}")
-            for k in range(len(p)):
-                x, y = xy[k]
-                items.append((top, float(depth[k]) + 1e-9, f"c{li}p", f"M{x} {y}h0"))
-    # back to front, in slabs of DEPTH_SLAB_PX (a misorder within one is invisible at this size)
-    # and by class within a slab, so neighbouring faces of one shade share a <path>; dots last
+        layer_items, layer_styles = _layer(li, lay, basis, frame, size)
+        items += layer_items
+        styles += layer_styles
+    return _svg(w, h, title, styles, _painted(items, frame.scale), background)
+
+
+def _screen(p: np.ndarray, basis: np.ndarray, frame: Framing, size: tuple[int, int]
+            ) -> np.ndarray:
+    """Points (..., 3) on the picture (..., 2), pixels."""
+    w, h = size
+    s = p.reshape(-1, 3) @ basis.T
+    xy = np.column_stack([w / 2 + (s[:, 0] - frame.mid[0]) * frame.scale,
+                          h / 2 - (s[:, 1] - frame.mid[1]) * frame.scale])
+    return xy.reshape(*p.shape[:-1], 2)
+
+
+def _layer(li: int, lay: Layer, basis: np.ndarray, frame: Framing, size: tuple[int, int]
+           ) -> tuple[list[tuple[bool, float, str, str]], list[str]]:
+    """Layer ``li``'s drawing items (overlay, depth, class, path) and its CSS classes: faces
+    shaded by how squarely they face the camera (back faces of closed layers culled), line
+    segments, and dots."""
+    items: list[tuple[bool, float, str, str]] = []
+    styles: list[str] = []
+    top = lay.overlay
+    if len(lay.faces):
+        t = np.asarray(lay.faces, dtype=np.float64)
+        normal = np.cross(t[:, 1] - t[:, 0], t[:, -1] - t[:, 0])
+        length = np.linalg.norm(normal, axis=1)
+        keep = length > 0
+        t, normal = t[keep], normal[keep] / length[keep, None]
+        facing = normal @ basis[2]
+        if lay.closed:
+            t, facing = t[facing > 0], facing[facing > 0]
+        level = np.minimum((np.abs(facing) * SHADES).astype(int), SHADES - 1)
+        depth = t.mean(axis=1) @ basis[2]
+        xy = _screen(t, basis, frame, size)
+        for k in range(len(t)):
+            items.append((top, float(depth[k]), f"c{li}s{level[k]}", _path(xy[k])))
+        styles += [f".c{li}s{v}{{{_css(lay.colour, v, lay.opacity)}}}"
+                   for v in sorted(set(level.tolist()))]
+    if len(lay.segments):
+        s = np.asarray(lay.segments, dtype=np.float64)
+        depth = s.mean(axis=1) @ basis[2]
+        xy = np.rint(_screen(s, basis, frame, size)).astype(int)
+        styles.append(f".c{li}l{{stroke:{lay.colour};stroke-width:1.6}}")
+        for k in range(len(s)):
+            (x0, y0), (x1, y1) = xy[k]
+            items.append((top, float(depth[k]) + 1e-9, f"c{li}l", f"M{x0} {y0}L{x1} {y1}"))
+    if len(lay.points):  # dots: zero-length strokes with round caps, ~10 bytes each
+        p = np.asarray(lay.points, dtype=np.float64)
+        depth = p @ basis[2]
+        xy = np.rint(_screen(p, basis, frame, size)).astype(int)
+        styles.append(f".c{li}p{{fill:none;stroke:{lay.colour};stroke-linecap:round;"
+                      f"stroke-width:{2 * lay.radius:g}}}")
+        for k in range(len(p)):
+            x, y = xy[k]
+            items.append((top, float(depth[k]) + 1e-9, f"c{li}p", f"M{x} {y}h0"))
+    return items, styles
+
+
+def _painted(items: list[tuple[bool, float, str, str]], scale: float) -> list[str]:
+    """The SVG elements of ``items``, back to front in slabs of DEPTH_SLAB_PX (a misorder
+    within one is invisible at this size) and by class within a slab, so neighbouring faces of
+    one shade share a <path>; dots last."""
     slab = DEPTH_SLAB_PX / scale
-    items.sort(key=lambda it: (it[0], it[2].endswith("p"), np.floor(it[1] / slab), it[2]))
+    items = sorted(items, key=lambda it: (it[0], it[2].endswith("p"),
+                                          np.floor(it[1] / slab), it[2]))
     body: list[str] = []
     run_class, run = "", list[str]()  # consecutive paths of one class become one element
     for _, _, cls, text in items:
@@ -191,7 +211,7 @@ def picture(layers: Sequence[Layer], basis: np.ndarray, frame: Framing | None = 
             body.append(text)
     if run:
         body.append(f'<path class="{run_class}" d="{"".join(run)}"/>')
-    return _svg(w, h, title, styles, body, background)
+    return body
 
 
 def _svg(w: int, h: int, title: str, styles: list[str], body: list[str],

@@ -195,3 +195,35 @@ def test_compare_runs_finds_a_changed_value(tmp_path):
     assert lines == ["same     differences: 2 rows"]
     lines = compare(tmp_path / "a", tmp_path / "b")
     assert lines[0].startswith("differs  differences: 1 values, first 'gamma'")
+
+
+#: Where the size limits do not hold yet (the rest of the architecture step): each may shrink,
+#: none may grow, and nothing may join.
+OVER_MODULES = {"src/tipforge/candidates.py": 513, "src/tipforge/cli.py": 781,
+                "src/tipforge/clustering.py": 699, "src/tipforge/fingertip.py": 681,
+                "src/tipforge/gripper.py": 581, "src/tipforge/planner.py": 946,
+                "src/tipforge/store.py": 777}
+OVER_FUNCTIONS = {("src/tipforge/candidates.py", "extract_areas"): 74,
+                  ("src/tipforge/cli.py", "run"): 67,
+                  ("src/tipforge/clustering.py", "cluster"): 71,
+                  ("src/tipforge/clustering.py", "solve_suffix"): 67,
+                  ("src/tipforge/fingertip.py", "design"): 80,
+                  ("src/tipforge/gripper.py", "boxes_free"): 84,
+                  ("src/tipforge/pad_kernel.py", "wrench_kernel"): 80}
+MAX_MODULE_LINES, MAX_FUNCTION_LINES = 500, 60
+
+
+def test_modules_and_functions_stay_small():
+    """No module over 500 lines, no function over 60, in the core, the flows, the tasks and
+    the report, but for the listed ones, which may not grow."""
+    for folder in ("src/tipforge", "flows", "tasks", "reports"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = str(path.relative_to(ROOT))
+            text = path.read_text(encoding="utf-8")
+            lines = len(text.splitlines())
+            assert lines <= OVER_MODULES.get(rel, MAX_MODULE_LINES), (rel, lines)
+            for node in ast.walk(ast.parse(text)):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    size = (node.end_lineno or node.lineno) - node.lineno + 1
+                    assert size <= OVER_FUNCTIONS.get((rel, node.name), MAX_FUNCTION_LINES), \
+                        (rel, node.name, size)

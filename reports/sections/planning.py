@@ -32,18 +32,7 @@ def section(page: Page, plans: pd.DataFrame | None, points: pd.DataFrame | None,
         return
     ok = plans[plans.status == "ok"]
     objects = list(dict.fromkeys(plans.object))
-    pairs = list(dict.fromkeys(plans.pair))
-    wide = plans.pivot_table(index="object", columns="pair", values="rms_mm").reindex(
-        index=objects, columns=pairs)
-    fig = go.Figure([go.Bar(x=objects, y=wide[p], name=p) for p in pairs])
-    fig.update_layout(barmode="group", title="Planner residual per object and fingertip pair "
-                      "(RMS height error per finger, √(cost/2))", yaxis_title="mm",
-                      height=400)
-    page.figure(fig, "planner_residuals", wide.reset_index(),
-                "Missing bars: no feasible grasp (or a failed object), see the summary.")
-    page.write_svg("planner_residuals", svg.grouped_bars(
-        objects, {p: [None if pd.isna(v) else float(v) for v in wide[p]] for p in pairs},
-        "Fig 11: planner residuals", "RMS height error (mm)"))
+    _residuals(page, plans, objects)
     catalog = _benchmark_catalog(page, manifest)
     designs = (store.load_designs(page.run_dir / "fingertips.parquet")
                if (page.run_dir / "fingertips.parquet").is_file() else {})
@@ -56,50 +45,72 @@ def section(page: Page, plans: pd.DataFrame | None, points: pd.DataFrame | None,
            "across the object's first grasp, palm at the top. \"Open in 3-D\" loads the "
            "object's interactive view into one viewer.")
     for obj in objects:
-        key = store.file_key(obj)
-        page.parts.append(f'<h3 id="obj-{escape(key)}">{escape(obj)}</h3>')
-        rows = ok[ok.object == obj]
+        page.parts.append(f'<h3 id="obj-{escape(store.file_key(obj))}">{escape(obj)}</h3>')
         others = plans[(plans.object == obj) & (plans.status != "ok")]
         if len(others):
             page.p("No grasp: " + ", ".join(f"{p} ({s})" for p, s in
                                             zip(others.pair, others.status, strict=True)) + ".")
-        if rows.empty:
-            continue
-        mesh = None
-        if catalog is not None and obj in catalog.names:
-            try:
-                mesh = build_mesh(catalog[obj])
-            except TipforgeError as exc:
-                page.missing(f"Mesh of {obj} cannot be built: {exc}")
-        missing = [t for r in rows.itertuples() for t in (r.tip_a, r.tip_b) if t not in designs]
-        if mesh is None or missing:
-            page.missing(f"No pictures of {obj}: " + (f"fingertips {sorted(set(missing))} are "
-                         "not in the run's designs" if missing else "its mesh is not available"))
-            continue
-        searched = points[points.object == obj]
-        pictures = grasps.object_pictures(mesh, obj, rows, designs, gripper, searched)
-        page.write_grasp(key, pictures.object_svg)
-        back = escape(quote(f"figures/grasps/{key}.svg"))
-        tiles = []
-        for r in rows.itertuples():
-            name = f"{key}__{store.file_key(r.pair)}"
-            page.write_grasp(name, pictures.pair_svgs[r.pair])
-            src = escape(quote(f"figures/grasps/{name}.svg"))
-            size = f'width="{render.SIZE[0]}" height="{render.SIZE[1]}"'
-            tiles.append(f'<figure class="grasp" id="plan-{escape(name)}"><div class="stack">'
-                         f'<img src="{back}" loading="lazy" {size} alt="{escape(obj)}">'
-                         f'<img src="{src}" loading="lazy" {size} '
-                         f'alt="{escape(obj)} × {escape(r.pair)}"></div><figcaption>'
-                         f"{escape(r.pair)}: {r.rms_mm:.3f} mm RMS, opening "
-                         f"{fmt(None if pd.isna(r.opening) else r.opening * 1e3)} mm"
-                         "</figcaption></figure>")
-        page.parts.append('<div class="grasps">' + "".join(tiles) + "</div>")
-        spec = grasps.viewer_figure(mesh, obj, rows, designs, searched)
-        script = page.write_viewer(key, spec)
-        page.parts.append(f'<button class="view3d" data-src="{escape(quote(script))}" '
-                          f'data-key="{escape(key)}">Open {escape(obj)} in 3-D</button>')
-        cols = ["pair", "tip_a", "tip_b", "swapped", "cost", "rms_mm", "c1", "c2", "seconds"]
-        page.data(f"plan_{key}", rows[cols])
+        rows = ok[ok.object == obj]
+        if not rows.empty:
+            _object_pictures(page, obj, rows, catalog, designs, gripper,
+                             points[points.object == obj])
+
+
+def _residuals(page: Page, plans: pd.DataFrame, objects: list[str]) -> None:
+    """Fig 11: the planner's residual per object and pair (a figure and its SVG)."""
+    pairs = list(dict.fromkeys(plans.pair))
+    wide = plans.pivot_table(index="object", columns="pair", values="rms_mm").reindex(
+        index=objects, columns=pairs)
+    fig = go.Figure([go.Bar(x=objects, y=wide[p], name=p) for p in pairs])
+    fig.update_layout(barmode="group", title="Planner residual per object and fingertip pair "
+                      "(RMS height error per finger, √(cost/2))", yaxis_title="mm",
+                      height=400)
+    page.figure(fig, "planner_residuals", wide.reset_index(),
+                "Missing bars: no feasible grasp (or a failed object), see the summary.")
+    page.write_svg("planner_residuals", svg.grouped_bars(
+        objects, {p: [None if pd.isna(v) else float(v) for v in wide[p]] for p in pairs},
+        "Fig 11: planner residuals", "RMS height error (mm)"))
+
+
+def _object_pictures(page: Page, obj: str, rows: Any, catalog: Any,
+                     designs: dict[str, Any], gripper: GripperSpec | None,
+                     searched: pd.DataFrame) -> None:
+    """One object's feasible plans: a picture per pair over the object's own, the 3-D view's
+    button and the plans' numbers (or why there are no pictures)."""
+    key = store.file_key(obj)
+    mesh = None
+    if catalog is not None and obj in catalog.names:
+        try:
+            mesh = build_mesh(catalog[obj])
+        except TipforgeError as exc:
+            page.missing(f"Mesh of {obj} cannot be built: {exc}")
+    missing = [t for r in rows.itertuples() for t in (r.tip_a, r.tip_b) if t not in designs]
+    if mesh is None or missing:
+        page.missing(f"No pictures of {obj}: " + (f"fingertips {sorted(set(missing))} are "
+                     "not in the run's designs" if missing else "its mesh is not available"))
+        return
+    pictures = grasps.object_pictures(mesh, obj, rows, designs, gripper, searched)
+    page.write_grasp(key, pictures.object_svg)
+    back = escape(quote(f"figures/grasps/{key}.svg"))
+    size = f'width="{render.SIZE[0]}" height="{render.SIZE[1]}"'
+    tiles = []
+    for r in rows.itertuples():
+        name = f"{key}__{store.file_key(r.pair)}"
+        page.write_grasp(name, pictures.pair_svgs[r.pair])
+        src = escape(quote(f"figures/grasps/{name}.svg"))
+        tiles.append(f'<figure class="grasp" id="plan-{escape(name)}"><div class="stack">'
+                     f'<img src="{back}" loading="lazy" {size} alt="{escape(obj)}">'
+                     f'<img src="{src}" loading="lazy" {size} '
+                     f'alt="{escape(obj)} × {escape(r.pair)}"></div><figcaption>'
+                     f"{escape(r.pair)}: {r.rms_mm:.3f} mm RMS, opening "
+                     f"{fmt(None if pd.isna(r.opening) else r.opening * 1e3)} mm"
+                     "</figcaption></figure>")
+    page.parts.append('<div class="grasps">' + "".join(tiles) + "</div>")
+    script = page.write_viewer(key, grasps.viewer_figure(mesh, obj, rows, designs, searched))
+    page.parts.append(f'<button class="view3d" data-src="{escape(quote(script))}" '
+                      f'data-key="{escape(key)}">Open {escape(obj)} in 3-D</button>')
+    cols = ["pair", "tip_a", "tip_b", "swapped", "cost", "rms_mm", "c1", "c2", "seconds"]
+    page.data(f"plan_{key}", rows[cols])
 
 
 def _benchmark_catalog(page: Page, manifest: dict[str, Any]) -> Any:
