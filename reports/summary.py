@@ -99,19 +99,35 @@ def not_in_equilibrium(run_dir: Path) -> list[tuple[str, str]]:
     return list(zip(bad.object, bad.pair, strict=True))
 
 
+#: Plan statuses that mean no plan was made: bad input ("failed") and a bug ("error").
+FAILED_STATUSES = ("failed", "error")
+
+
+def _failure(plans: Any, failed: Any) -> str:
+    """The evaluation's failure in one line: how many plans failed and the first reason, the
+    internal errors (bugs) first."""
+    if not len(failed):
+        return ""
+    errors = failed[failed.status == "error"]
+    first = errors if len(errors) else failed
+    bugs = f" ({len(errors)} internal errors: see the log)" if len(errors) else ""
+    return (f"{len(failed)} of {len(plans)} plans failed{bugs}; first: "
+            f"{first.iloc[0]['message']}")
+
+
 def evaluation_summary(run_dir: Path) -> dict[str, Any]:
     """Counts of the run's plans, the first failure and per-pair figures (for artifacts)."""
     plans = read_evaluated(run_dir, "plans").to_pandas()
     stab = read_evaluated(run_dir, "stability").to_pandas()
     force = paper_break_force(stab) if not stab.empty else None
-    failed = plans[plans.status == "failed"]
+    failed = plans[plans.status.isin(FAILED_STATUSES)]
     rows = []
     for pair, group in plans.groupby("pair", sort=False):
         ok = group[group.status == "ok"]
         f = (force[pair].dropna() if force is not None and pair in force.columns else None)
         rows.append({
             "pair": pair, "plans": len(group), "feasible": len(ok),
-            "failed": int((group.status == "failed").sum()),
+            "failed": int(group.status.isin(FAILED_STATUSES).sum()),
             "median_rms_mm": round(float(ok.rms_mm.median()), 4) if len(ok) else None,
             "mean_rms_mm": round(float(ok.rms_mm.mean()), 4) if len(ok) else None,
             "median_break_force_n": (round(float(f.median()), 2)
@@ -121,9 +137,8 @@ def evaluation_summary(run_dir: Path) -> dict[str, Any]:
         })
     return {
         "plans": len(plans), "feasible": int((plans.status == "ok").sum()),
-        "failed": len(failed),
-        "failure": (f"{len(failed)} of {len(plans)} plans failed; first: "
-                    f"{failed.iloc[0]['message']}" if len(failed) else ""),
+        "failed": len(failed), "errors": int((plans.status == "error").sum()),
+        "failure": _failure(plans, failed),
         "pairs": rows,
     }
 

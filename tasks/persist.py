@@ -8,10 +8,11 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
-from prefect import task
+from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
 from tipforge import designing, evaluation, runs, store
+from tipforge.errors import TipforgeError
 
 #: Two retries a second apart ride out a brief file-system hiccup; a real failure still fails
 #: within seconds.
@@ -97,10 +98,19 @@ def export_fingertip(run_dir: Path, name: str, fingertips_path: Path) -> list[Pa
 def write_plan(run_dir: Path, obj: Any, pair: tuple[str, str],
                outcome: dict[str, pa.Table] | BaseException, params: evaluation.EvaluateParams,
                run_id: str, benchmark: str) -> str:
-    """One (object, pair)'s part files of the ``benchmark`` catalog (a failed plan is
-    recorded with its reason); returns the line of progress that says how it went."""
-    tables = (evaluation.failed_plan_tables(obj, pair, params, str(outcome), run_id)
-              if isinstance(outcome, BaseException) else outcome)
+    """One (object, pair)'s part files of the ``benchmark`` catalog; returns the line of
+    progress that says how it went. A plan that raised is recorded with its reason: bad input
+    (a :class:`TipforgeError`) as "failed", anything else as an internal "error", a bug whose
+    traceback goes to the log (the object's other plans and every other object go on)."""
+    if isinstance(outcome, BaseException):
+        bug = not isinstance(outcome, TipforgeError)
+        if bug:
+            get_run_logger().error(f"internal error planning {obj.name!r} × "
+                                   f"{evaluation.pair_name(*pair)}", exc_info=outcome)
+        tables = evaluation.failed_plan_tables(obj, pair, params, str(outcome), run_id,
+                                               internal=bug)
+    else:
+        tables = outcome
     store.write_plan_parts(run_dir, obj.name, evaluation.pair_name(*pair), tables, benchmark)
     return evaluation.plan_message(obj.name, pair, tables)
 

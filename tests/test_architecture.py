@@ -144,6 +144,70 @@ def test_a_bug_shows_its_traceback_and_bad_input_does_not(prefect_api, monkeypat
 
 
 @pytest.mark.slow
+def test_a_bug_inside_a_plan_is_an_internal_error_not_bad_input(prefect_api, monkeypatch,
+                                                               tmp_path):
+    """An exception that is not tipforge's own, raised while one object is planned, is
+    recorded as that plan's internal error (status "error", its traceback in the log) apart
+    from bad input; the other objects are planned, the command exits 1."""
+    from tipforge import evaluation, store
+
+    real = evaluation.plan_tables
+
+    def broken(fingertips_path, obj, pair, params, run_id=""):
+        if obj.name == "bugged":
+            raise ZeroDivisionError("an injected bug")
+        return real(fingertips_path, obj, pair, params, run_id)
+
+    monkeypatch.setattr(evaluation, "plan_tables", broken)
+    bench = tmp_path / "b.yaml"
+    bench.write_text("catalog: b\nobjects:\n"
+                     "  - {name: bugged, shape: {type: box, extents: [0.031, 0.032, 0.033]}}\n"
+                     "  - {name: fine, shape: {type: box, extents: [0.034, 0.035, 0.036]}}\n")
+    result = CliRunner().invoke(app, ["run", "--runs-root", str(tmp_path / "runs"),
+                                      "--benchmark", str(bench), "--pair", "flat-flat",
+                                      "--robustness-samples", "2"])
+    assert result.exit_code == 1, result.output
+    (run,) = (tmp_path / "runs").glob("run-*")
+    # the bug's traceback is in the run's log (the console shows it too:
+    # flows.logs.ConsoleHandler keeps the tracebacks of everything but tipforge's own errors)
+    logged = _error_logs(run)
+    assert any("internal error planning 'bugged'" in m and "Traceback" in m
+               and "ZeroDivisionError: an injected bug" in m for m in logged), logged
+    plans = store.read_table(run, "plans").to_pandas().set_index("object")
+    assert plans.loc["bugged", "status"] == "error"
+    assert plans.loc["bugged", "message"].startswith("internal error (a bug")
+    assert plans.loc["fine", "status"] in ("ok", "infeasible")
+    assert "internal errors: see the log" in result.output
+
+
+def _error_logs(run: Path) -> list[str]:
+    """ERROR log messages of the pipeline flow run on ``run`` (the API's record)."""
+    import time
+
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import (
+        FlowFilter,
+        FlowFilterName,
+        LogFilter,
+        LogFilterFlowRunId,
+        LogFilterLevel,
+    )
+
+    with get_client(sync_client=True) as client:
+        (flow_run,) = [r for r in client.read_flow_runs(flow_filter=FlowFilter(
+            name=FlowFilterName(any_=["pipeline"])), limit=200)
+            if str(r.parameters.get("run_dir")) == str(run)]
+        for _ in range(20):  # logs reach the API in batches
+            logs = client.read_logs(log_filter=LogFilter(
+                flow_run_id=LogFilterFlowRunId(any_=[flow_run.id]),
+                level=LogFilterLevel(ge_=40)), limit=200)
+            if logs:
+                return [log.message for log in logs]
+            time.sleep(0.5)
+    return []
+
+
+@pytest.mark.slow
 def test_the_package_installs_and_runs_from_anywhere(tmp_path):
     """``pip install .`` (not editable): the wheel holds the shipped catalogs, and the installed
     command finds them from another directory."""

@@ -7,6 +7,7 @@ from typing import Any
 
 import pandas as pd
 
+from reports import summary
 from reports.page import (
     Page,
     html_table,
@@ -52,13 +53,13 @@ def section(page: Page, manifest: dict[str, Any], plans: pd.DataFrame | None,
     page.parts.append('<h3 id="failures">Failures</h3>')
     fails: list[dict[str, Any]] = []
     if plans is not None:
-        for r in plans[plans.status == "failed"].itertuples():
+        for r in plans[plans.status.isin(summary.FAILED_STATUSES)].itertuples():
             fails.append({"object": r.object, "stage": f"evaluate ({r.pair})",
-                          "message": r.message})
+                          "status": r.status, "message": r.message})
     if fingertips is not None:
         for r in fingertips[~fingertips.converged].itertuples():
             fails.append({"object": f"fingertip {r.fingertip}", "stage": "design",
-                          "message": r.status})
+                          "status": "not converged", "message": r.status})
     if fails:
         page.parts.append('<div id="failure-list">' + html_table(pd.DataFrame(fails))
                           + "</div>")

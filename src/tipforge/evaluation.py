@@ -140,8 +140,14 @@ def _too_large(mesh: Any, params: EvaluateParams) -> str:
 
 
 def failed_plan_tables(obj: CatalogObject, pair: tuple[str, str], params: EvaluateParams,
-                       message: str, run_id: str = "") -> dict[str, pa.Table]:
-    """The record of a plan that failed: a ``plans`` row with status "failed" and the reason."""
+                       message: str, run_id: str = "", internal: bool = False
+                       ) -> dict[str, pa.Table]:
+    """The record of a plan that failed: a ``plans`` row with status "failed" (bad input) and
+    the reason, or, ``internal``, status "error" (a bug in tipforge, not the object's fault:
+    its message says so)."""
+    if internal:
+        return _unplanned_tables(obj, pair, params, "error",
+                                 f"internal error (a bug, please report it): {message}", run_id)
     return _unplanned_tables(obj, pair, params, "failed", message, run_id)
 
 

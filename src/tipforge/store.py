@@ -168,8 +168,9 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("benchmark", pa.string(), True),
         doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
             "(no candidate passed the feasibility tests and the gripper's check), 'too large' "
-            "(a convex object wider in every direction than the gripper opens: not planned) or "
-            "'failed' (message says why); swapped means tip_a is on c2; rms_mm is √(cost/2), "
+            "(a convex object wider in every direction than the gripper opens: not planned), "
+            "'failed' (bad input: message says why) or 'error' (a bug in tipforge: its "
+            "traceback is in the log); swapped means tip_a is on c2; rms_mm is √(cost/2), "
             "the mean RMS height error per finger; mode is the planner's ('paper': Algorithm "
             "2 to the letter; 'realistic': the gripper model); objective is the cost plus the "
             "centre-of-mass term; com_distance the centre of mass's distance to the grasp axis "
