@@ -10,10 +10,9 @@ pyarrow, pandas or DuckDB read them.
 File names derived from object names (plan parts, report figures) are :func:`file_key`\ s:
 bounded and collision-free whatever the name.
 
-The plan tables and ``physics_check`` hold a run's evaluations on every benchmark catalog it was
-evaluated on, each row's ``benchmark`` the catalog's name: evaluating on a catalog replaces that
-catalog's rows and keeps the others' (:func:`merge_plans`, :func:`replace_benchmark_rows`).
-Rows written before the column existed hold a null there.
+The plan tables and ``physics_check`` hold a run's evaluations on every benchmark catalog, each
+row's ``benchmark`` the catalog's name (null: written before the column): evaluating on a
+catalog replaces its rows and keeps the others' (:func:`merge_plans`).
 """
 
 from __future__ import annotations
@@ -169,8 +168,8 @@ SCHEMAS: dict[str, pa.Schema] = {
         doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
             "(no candidate passed the feasibility tests and the gripper's check), 'too large' "
             "(a convex object wider in every direction than the gripper opens: not planned), "
-            "'failed' (bad input: message says why) or 'error' (a bug in tipforge: its "
-            "traceback is in the log); swapped means tip_a is on c2; rms_mm is √(cost/2), "
+            "'failed' (bad input: message says why) or 'error' (a bug: its traceback is in the "
+            "log); swapped means tip_a is on c2; rms_mm is √(cost/2), "
             "the mean RMS height error per finger; mode is the planner's ('paper': Algorithm "
             "2 to the letter; 'realistic': the gripper model); objective is the cost plus the "
             "centre-of-mass term; com_distance the centre of mass's distance to the grasp axis "
