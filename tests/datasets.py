@@ -22,7 +22,10 @@ from tipforge import store
 from tipforge.catalog import safe_yaml
 
 PER_OBJECT = ("plans", "plan_points", "stability", "robustness")
-SKIP = {"report.html", "figures", "report_data", "parts"}
+#: Not copied: what the report makes, the parts, and the tables of the source's own objects
+#: that are not repeated (the recommendation over them).
+SKIP = {"report.html", "figures", "report_data", "parts", "coverage.parquet",
+        "recommendation.parquet"}
 
 
 def replicated_run(source: Path, target: Path, objects: int) -> Path:
@@ -55,12 +58,14 @@ def replicated_run(source: Path, target: Path, objects: int) -> Path:
     catalog.write_text(yaml.safe_dump({"catalog": f"{raw['catalog']}-x{objects}",
                                        "objects": entries}, allow_unicode=True),
                        encoding="utf-8")
+    benchmark = f"{raw['catalog']}-x{objects}"
     for name in PER_OBJECT:
         df = store.read_table(source, name).to_pandas()
-        parts = [df[df.object == old].assign(object=new) for old, new in names]
+        parts = [df[df.object == old].assign(object=new, benchmark=benchmark)
+                 for old, new in names]
         table = pa.Table.from_pandas(pd.concat(parts, ignore_index=True), preserve_index=False)
         store.write_table(target, name, table, schema=name)
-    record = {"name": f"{raw['catalog']}-x{objects}", "path": str(catalog), "sha256": "copy"}
+    record = {"name": benchmark, "path": str(catalog), "sha256": "copy"}
     manifest["catalogs"]["benchmark"] = record
     for stage in manifest.get("stages", []):
         if "benchmark" in stage.get("catalogs", {}):

@@ -74,8 +74,9 @@ def test_run_writes_every_table(pipeline_run: PipelineRun):
     assert len(rob) == len(good) and rob.success.between(0, 1).all()
     assert "beats flat-flat" in result.output
     manifest = runs.read_manifest(run_dir)
-    design, evaluate = manifest["stages"]
+    design, evaluate, recommend = manifest["stages"]
     assert design["stage"] == "design" and evaluate["stage"] == "evaluate"
+    assert recommend["stage"] == "recommend" and recommend["status"] == "completed"
     assert design["seed"] == evaluate["seed"] == DEFAULT_SEED  # the command's default
     assert design["catalogs"]["training"]["sha256"] == training.digest
     assert evaluate["catalogs"]["benchmark"]["sha256"] == benchmark.digest

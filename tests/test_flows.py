@@ -132,8 +132,9 @@ def test_failed_object_fails_its_own_plans_and_the_flow_says_so(pipeline_run: Pi
     manifest = runs.read_manifest(run)
     assert manifest["status"] == "failed" and "7 of 21" in manifest["message"]
     assert set(manifest["timings_s"]) >= {"design", "evaluate", "report"}
-    assert [s["stage"] for s in manifest["stages"]] == ["design", "evaluate"]
-    assert [s["status"] for s in manifest["stages"]] == ["completed", "failed"]
+    assert [s["stage"] for s in manifest["stages"]] == ["design", "evaluate", "recommend"]
+    # the recommendation is a stage of its own: it keeps the run's outcome
+    assert [s["status"] for s in manifest["stages"]] == ["completed", "failed", "completed"]
 
 
 def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: PipelineRun):

@@ -234,10 +234,12 @@ def test_provenance_names_every_catalog_each_stage_read(run_dir, tmp_path):
         assert result.exit_code == 0, result.output
     manifest = runs.read_manifest(run)
     stages = manifest["stages"]
-    assert [s["stage"] for s in stages][-2:] == ["evaluate", "evaluate"]
+    evaluations = [s for s in stages if s["stage"] == "evaluate"]
+    # each evaluation is followed by its recommendation, a stage of its own
+    assert [s["stage"] for s in stages][-4:] == ["evaluate", "recommend"] * 2
     assert stages[0]["stage"] == "design" and "training" in stages[0]["catalogs"]
-    assert any("benchmark" in st["catalogs"] for st in stages[1:-2])  # the pipeline's own
-    for stage, name in zip(stages[-2:], "BC", strict=True):
+    assert "benchmark" in evaluations[0]["catalogs"]  # the pipeline's own
+    for stage, name in zip(evaluations[-2:], "BC", strict=True):
         record = stage["catalogs"]["benchmark"]
         assert record["name"] == f"cat-{name}" and record["path"] == str(cats[name].resolve())
         assert record["sha256"] == load_catalog(cats[name]).digest
