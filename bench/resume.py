@@ -152,6 +152,9 @@ def main() -> None:
             shutil.copytree(designed, full)
             shutil.copytree(designed, killed)
             seconds, first, rc = evaluate(full, bench, env)
+            if first is None:
+                raise SystemExit(f"the evaluation ({seconds:.1f} s, exit {rc}) printed no plans "
+                                 f"progress line")
             print(f"full evaluation of {OBJECTS} plans: {seconds:.1f} s (exit {rc}); first "
                   f"plans progress line at {first:.1f} s = {first / seconds:.1%} of it "
                   f"(target ≤ 10 %)")

@@ -19,7 +19,7 @@ from flows.stage import recorded_steps, report
 from tasks import evaluate as t
 from tasks import persist
 from tasks import report as r
-from tipforge import evaluation, store
+from tipforge import evaluation, plan_parts
 from tipforge.coverage import LoadRule
 from tipforge.defaults import (
     DEFAULT_MOUNTS,
@@ -44,8 +44,9 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
         message = persist.write_plan(run, obj, pair, fut.result(raise_on_failure=False),
                                      params, run.name, name)
         progress.step("plans", done, len(futures), message)
-    persist.merge_plans.submit(run, [store.part_key(obj.name, evaluation.pair_name(*pair), name)
-                                     for obj, pair in jobs], name).result()
+    keys = [plan_parts.part_key(obj.name, evaluation.pair_name(*pair), name)
+            for obj, pair in jobs]
+    persist.merge_plans.submit(run, keys, name).result()
     return r.evaluation_summary.submit(run).result()
 
 
@@ -57,6 +58,7 @@ def run_evaluate(run: Path, benchmark: str | None, params_in: dict[str, Any]
     path, gripper = t.inputs.submit(benchmark, params_in.get("planner", "realistic"),
                                     params_in.get("gripper")).result()
     params = evaluation.evaluate_params(**{**params_in, "gripper": gripper})
+    persist.name_unnamed_rows.submit(run).result()  # before this evaluation is recorded
     persist.begin_stage.submit(run, "evaluate", params.as_dict(),
                                {"benchmark": path, "gripper": gripper}, params.seed).result()
     summary, seconds = recorded_steps(run, "evaluate", evaluate_steps, run, path, params)

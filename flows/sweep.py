@@ -23,6 +23,7 @@ from tipforge.defaults import (
     PIPELINE_ROBUSTNESS_SAMPLES,
     SAMPLING_DENSITY,
 )
+from tipforge.errors import TipforgeError
 
 
 @flow(name="k-sweep", log_prints=True)
@@ -38,14 +39,17 @@ def k_sweep(sweep_dir: str, run_dirs: dict[int, str], training: str | None = Non
     runs = {int(k): Path(d) for k, d in run_dirs.items()}
     failed = []
     for done, (k, run) in enumerate(runs.items(), start=1):
-        state = pipeline_steps(run, train, benchmark,
-                               designing.DesignParams(density=density, seed=seed, k=k,
-                                                      hops=hops),
-                               {"seed": seed, "iterations": iterations,
-                                "robustness_samples": robustness_samples, "pairs": None,
-                                "planner": planner, "gripper": gripper}, physics=False)
-        if state.is_failed():
-            failed.append(f"K = {k}: {state.message}")
+        try:
+            state = pipeline_steps(run, train, benchmark,
+                                   designing.DesignParams(density=density, seed=seed, k=k,
+                                                          hops=hops),
+                                   {"seed": seed, "iterations": iterations,
+                                    "robustness_samples": robustness_samples, "pairs": None,
+                                    "planner": planner, "gripper": gripper}, physics=False)
+            if state.is_failed():
+                failed.append(f"K = {k}: {state.message}")
+        except TipforgeError as exc:  # that K's failure (recorded in its run); the others go on
+            failed.append(f"K = {k}: {exc}")
         progress.step("k sweep", done, len(runs), f"K = {k}: {run.name}")
     table = t.sweep_table.submit(runs).result()
     persist.write_tables.submit(Path(sweep_dir), {"sweep": table}).result()

@@ -18,6 +18,8 @@ from tipforge.atomic import write_text
 def verdict_line(sweep_dir: Path) -> str:
     """The sweep's verdict in one line, from its ``sweep`` table."""
     rows = store.read_table(sweep_dir, "sweep").to_pylist()
+    if not rows:
+        return "no K of the sweep was evaluated to the end: see each K's run"
     v = sweep.verdict(rows)
     ks = sorted({r["k"] for r in rows})
     designs = ", ".join(v.designs) or "none: flat only"
@@ -27,12 +29,27 @@ def verdict_line(sweep_dir: Path) -> str:
             f"{', '.join(map(str, ks))}; {proof})")
 
 
+def sweep_lines(sweep_dir: Path, run_dirs: dict[int, Path]) -> list[str]:
+    """Per K its run and the objects held with 0, 1, ... designs printed, then the verdict
+    (none before the sweep's table exists)."""
+    if not (Path(sweep_dir) / "sweep.parquet").is_file():
+        return []
+    rows = store.read_table(sweep_dir, "sweep").to_pylist()
+    lines = []
+    for k, run in run_dirs.items():
+        held = [str(r["covered"]) for r in rows if r["k"] == k]
+        objects = next((r["objects"] for r in rows if r["k"] == k), 0)
+        lines.append(f"K = {k} ({Path(run).name}): objects held of {objects} with 0, 1, ... "
+                     f"designs printed: {', '.join(held) or 'none (its run failed)'}")
+    return [*lines, verdict_line(Path(sweep_dir))]
+
+
 def build_sweep(sweep_dir: str | Path, run_dirs: dict[int, Path]) -> Path:
     """Write ``sweep_dir/sweep.html`` and ``sweep_dir/sweep.svg``; returns the page's path."""
     where = Path(sweep_dir)
     rows = store.read_table(where, "sweep").to_pylist()
     ks = sorted({r["k"] for r in rows})
-    most = max(r["prints"] for r in rows)
+    most = max((r["prints"] for r in rows), default=0)
     series: dict[str, Sequence[float | None]] = {
         f"K = {k}": [next((float(r["covered"]) for r in rows
                            if r["k"] == k and r["prints"] == n), None)

@@ -11,7 +11,7 @@ import pyarrow as pa
 from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge import designing, evaluation, runs, store
+from tipforge import designing, evaluation, plan_parts, runs, store
 from tipforge.errors import TipforgeError
 
 #: Two retries a second apart ride out a brief file-system hiccup; a real failure still fails
@@ -111,7 +111,7 @@ def write_plan(run_dir: Path, obj: Any, pair: tuple[str, str],
                                                internal=bug)
     else:
         tables = outcome
-    store.write_plan_parts(run_dir, obj.name, evaluation.pair_name(*pair), tables, benchmark)
+    plan_parts.write_plan_parts(run_dir, obj.name, evaluation.pair_name(*pair), tables, benchmark)
     return evaluation.plan_message(obj.name, pair, tables)
 
 
@@ -119,10 +119,20 @@ def write_plan(run_dir: Path, obj: Any, pair: tuple[str, str],
 def merge_plans(run_dir: Path, keys: list[str], benchmark: str) -> Path:
     """The part files of the given keys as the ``benchmark`` catalog's rows of the run's plan
     tables, beside every other catalog's."""
-    from tipforge.runview import earlier_benchmark
+    return plan_parts.merge_plans(run_dir, keys, benchmark)
 
-    return store.merge_plans(run_dir, keys, benchmark,
-                             earlier_benchmark(runs.read_manifest(run_dir, settle=False)))
+
+@task(name="name-unnamed-rows", **IO)
+def name_unnamed_rows(run_dir: Path) -> None:
+    """Rows of a run from before tables named their benchmark get the catalog the run's last
+    evaluation read (before a new evaluation begins)."""
+    from tipforge.runview import BENCHMARK_TABLES, evaluated_benchmark
+
+    if not (Path(run_dir) / runs.MANIFEST).is_file():
+        return
+    benchmark = evaluated_benchmark(runs.read_manifest(run_dir, settle=False))
+    if benchmark is not None:
+        plan_parts.name_unnamed_rows(run_dir, BENCHMARK_TABLES, benchmark)
 
 
 @task(name="write-tables", **IO)

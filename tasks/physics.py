@@ -9,7 +9,7 @@ from typing import Any
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge import evaluation, store
+from tipforge import evaluation, plan_parts, store
 
 
 @task(name="physics-jobs", cache_policy=NO_CACHE)
@@ -39,4 +39,4 @@ def write(run_dir: Path, rows: list[dict[str, Any]]) -> Path:
     benchmark = evaluated_benchmark(read_manifest(run_dir, settle=False))
     if benchmark is None:
         return store.write_table(run_dir, "physics_check", table)
-    return store.replace_benchmark_rows(run_dir, "physics_check", table, benchmark)
+    return plan_parts.replace_benchmark_rows(run_dir, "physics_check", table, benchmark)

@@ -20,9 +20,10 @@ def recommend(run_dir: Path, benchmark: str, rule: coverage.LoadRule, mounts: in
               prints: int | None) -> dict[str, pa.Table]:
     """The ``coverage`` and ``recommendation`` tables of the run for ``benchmark``'s
     objects."""
-    plans = read_evaluated(run_dir, "plans").to_pandas()
-    stability = read_evaluated(run_dir, "stability").to_pandas()
-    objects = load_catalog(benchmark).objects
+    catalog = load_catalog(benchmark)
+    plans = read_evaluated(run_dir, "plans", catalog.name).to_pandas()
+    stability = read_evaluated(run_dir, "stability", catalog.name).to_pandas()
+    objects = catalog.objects
     coverage.check_evaluated(objects, plans, str(run_dir))
     frame = coverage.coverage(plans[plans.object.isin([o.name for o in objects])], stability,
                               coverage.catalog_loads(objects, rule))

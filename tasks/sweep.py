@@ -16,9 +16,12 @@ from tipforge import store, sweep
 # not cached: it reads the runs' recommendation tables, which its inputs do not name
 @task(name="sweep-table", cache_policy=NO_CACHE)
 def sweep_table(run_dirs: dict[int, Path]) -> pa.Table:
-    """The ``sweep`` table: each K's exact and greedy coverage per number of prints."""
+    """The ``sweep`` table: each K's exact and greedy coverage per number of prints (a K whose
+    run has no recommendation, because it failed, is left out)."""
     rows = []
     for k, run in run_dirs.items():
+        if not (Path(run) / "recommendation.parquet").is_file():
+            continue
         rows += sweep.sweep_rows(k, Path(run).name,
                                  store.read_table(run, "recommendation").to_pylist())
     return store.rows_table("sweep", rows)

@@ -263,10 +263,10 @@ def test_compare_runs_finds_a_changed_value(tmp_path):
 
 #: Where the size limits do not hold yet (the rest of the architecture step): each may shrink,
 #: none may grow, and nothing may join.
-OVER_MODULES = {"src/tipforge/candidates.py": 513, "src/tipforge/cli.py": 781,
+OVER_MODULES = {"src/tipforge/candidates.py": 513, "src/tipforge/cli.py": 773,
                 "src/tipforge/clustering.py": 699, "src/tipforge/fingertip.py": 681,
                 "src/tipforge/gripper.py": 581, "src/tipforge/planner.py": 946,
-                "src/tipforge/store.py": 777}
+                "src/tipforge/store.py": 663}
 OVER_FUNCTIONS = {("src/tipforge/candidates.py", "extract_areas"): 74,
                   ("src/tipforge/cli.py", "run"): 67,
                   ("src/tipforge/clustering.py", "cluster"): 71,

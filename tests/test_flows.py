@@ -28,7 +28,7 @@ from tests.conftest import (
     PipelineRun,
     free_port,
 )
-from tipforge import designing, evaluation, runs, store
+from tipforge import designing, evaluation, plan_parts, runs, store
 from tipforge.cli import app
 from tipforge.errors import TipforgeError
 from tipforge.provenance import input_digest
@@ -181,14 +181,14 @@ def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
     first = subprocess.Popen(cmd, env=prefect_api, stdout=log, stderr=subprocess.STDOUT,
                              start_new_session=True, cwd=ROOT)
     deadline = time.monotonic() + 300
-    while len(store.finished_plans(run)) < 2:
+    while len(plan_parts.finished_plans(run)) < 2:
         assert first.poll() is None, (tmp_path / "first.log").read_text()
         assert time.monotonic() < deadline
         time.sleep(0.1)
     os.killpg(first.pid, signal.SIGKILL)
     first.wait()
     log.close()
-    done_at_kill = len(store.finished_plans(run))
+    done_at_kill = len(plan_parts.finished_plans(run))
     assert 2 <= done_at_kill < jobs
     assert not (run / "plans.parquet").exists()
 
@@ -507,19 +507,19 @@ def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
     first = subprocess.Popen(cmd, env=prefect_api, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=ROOT)
     deadline = time.monotonic() + 300
-    while len(store.finished_plans(run)) < 1:
+    while len(plan_parts.finished_plans(run)) < 1:
         assert first.poll() is None, first.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.1)
     family = psutil.Process(first.pid).children(recursive=True)
-    at_signal = len(store.finished_plans(run))
+    at_signal = len(plan_parts.finished_plans(run))
     os.killpg(first.pid, signal.SIGINT)
     t0 = time.monotonic()
     out, err = first.communicate(timeout=120)  # a hang guard; the time is printed, not judged
     print(f"Ctrl-C to exit: {time.monotonic() - t0:.2f} s")
     # it stops instead of finishing the plans in flight and the queue: at most the part the
     # flow was writing when the signal came lands after it
-    assert len(store.finished_plans(run)) <= at_signal + 1 < 2 * 3
+    assert len(plan_parts.finished_plans(run)) <= at_signal + 1 < 2 * 3
     assert first.returncode == 130, out + err
     assert "Traceback" not in out + err and "Crash detected" not in out + err
     assert err.strip().splitlines()[-1].startswith("tipforge: error: stopped by SIGINT"), err

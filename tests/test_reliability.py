@@ -18,7 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tests.conftest import PipelineRun
-from tipforge import runs, store
+from tipforge import plan_parts, runs, store
 from tipforge.catalog import MAX_NAME_CHARS, load_catalog
 from tipforge.cli import app
 from tipforge.errors import GeometryError, TipforgeError
@@ -108,11 +108,12 @@ def test_file_keys_are_bounded_and_never_shared(tmp_path):
     empty = {t: store.rows_table(t, []) for t in store.PLAN_TABLES}
     for n in names[:4]:  # a plan part of each, on a benchmark of each name, writes under the
         # file system's 255-byte limit (the benchmark's folder, then the object's files)
-        store.write_plan_parts(tmp_path, n, "I-II", empty, benchmark=n)
+        plan_parts.write_plan_parts(tmp_path, n, "I-II", empty, benchmark=n)
     files = list((tmp_path / "parts").glob("**/*.parquet"))
     assert len(files) == 4 * len(store.PLAN_TABLES)
     assert all(len(part.encode()) < 255 for f in files for part in f.relative_to(tmp_path).parts)
-    assert store.finished_plans(tmp_path) == {store.part_key(n, "I-II", n) for n in names[:4]}
+    assert plan_parts.finished_plans(tmp_path) == {plan_parts.part_key(n, "I-II", n)
+                                                   for n in names[:4]}
 
 
 def test_non_finite_vertices_name_the_object(tmp_path):
@@ -497,11 +498,10 @@ def _plan_tables(obj: str, pair: str) -> dict[str, pa.Table]:
             "robustness": store.rows_table("robustness", [])}
 
 
-def _evaluate(run, benchmark: str, jobs: list[tuple[str, str]], earlier=None) -> None:
+def _evaluate(run, benchmark: str, jobs: list[tuple[str, str]]) -> None:
     for obj, pair in jobs:
-        store.write_plan_parts(run, obj, pair, _plan_tables(obj, pair), benchmark)
-    store.merge_plans(run, [store.part_key(o, p, benchmark) for o, p in jobs], benchmark,
-                      earlier)
+        plan_parts.write_plan_parts(run, obj, pair, _plan_tables(obj, pair), benchmark)
+    plan_parts.merge_plans(run, [plan_parts.part_key(o, p, benchmark) for o, p in jobs], benchmark)
 
 
 def test_a_second_benchmark_keeps_the_first_ones_rows(tmp_path):
@@ -529,7 +529,12 @@ def test_a_second_benchmark_keeps_the_first_ones_rows(tmp_path):
     assert len(read_evaluated(run, "plans", "none")) == 0
 
 
-def test_rows_from_before_the_benchmark_column_belong_to_the_earlier_evaluation(tmp_path):
+def test_rows_from_before_the_benchmark_column_keep_their_catalog(tmp_path):
+    """A run written before tables named their benchmark, then evaluated on another catalog
+    (the evaluation names the old rows first, from the manifest, before it begins: killed or
+    not, it cannot take them for its own)."""
+    from tipforge.runview import BENCHMARK_TABLES
+
     run = tmp_path / "run"
     run.mkdir()
     old = store.rows_table("plans", [{**store.plan_row("cup", "I-I", "I", "I", None, 1,
@@ -540,7 +545,9 @@ def test_rows_from_before_the_benchmark_column_belong_to_the_earlier_evaluation(
         pq.write_table(store.rows_table(t, []).drop_columns(["benchmark"]),
                        run / f"{t}.parquet")
     assert store.read_table(run, "plans").column("benchmark").null_count == 1
-    _evaluate(run, "ycb", [("mug", "I-I")], earlier="shipped")
+    plan_parts.name_unnamed_rows(run, BENCHMARK_TABLES, "shipped")
+    assert store.read_table(run, "plans").column("benchmark").to_pylist() == ["shipped"]
+    _evaluate(run, "ycb", [("mug", "I-I")])
     got = store.read_table(run, "plans").to_pandas()
     assert sorted(zip(got.benchmark, got.object, strict=True)) == [("shipped", "cup"),
                                                                    ("ycb", "mug")]

@@ -86,5 +86,5 @@ def _benchmarks(page: Page, manifest: dict[str, Any]) -> None:
                        for name, n in counts.items() if name != shown)
     page.p(f"This run was evaluated on several benchmark catalogs; the page shows the last, "
            f"{shown} ({counts.get(shown or '', 0)} plans). Its tables keep the others' rows "
-           f"too (column benchmark): {others}; `tipforge evaluate RUN --benchmark F` on one of "
-           f"them shows it here again (its plans come from the cache).", "benchmarks")
+           f"too (column benchmark): {others}; DuckDB or pandas read them, and `tipforge "
+           f"recommend RUN --benchmark F` recommends for one of them.", "benchmarks")

@@ -274,8 +274,9 @@ def _print_run(run_dir: Path, design: bool = True) -> None:
     if not (run_dir / "plans.parquet").is_file():
         return
     summary = evaluation_summary(run_dir)
+    errors = f", {summary['errors']} of them internal errors" if summary.get("errors") else ""
     typer.echo(f"  {summary['plans']} plans ({summary['feasible']} feasible, "
-               f"{summary['failed']} failed)")
+               f"{summary['failed']} failed{errors})")
     for r in summary["pairs"]:
         rms = ("-" if r["median_rms_mm"] is None
                else f"{r['median_rms_mm']:.3f} mm (mean {r['mean_rms_mm']:.3f})")
@@ -463,19 +464,10 @@ def _run_sweep(text: str, *, training: Path | None, benchmark: Path | None, runs
 
 
 def _print_sweep(sweep_dir: Path, run_dirs: dict[int, Path]) -> None:
-    from reports.sweep import verdict_line
+    from reports.sweep import sweep_lines
 
-    from tipforge import store
-
-    if not (sweep_dir / "sweep.parquet").is_file():
-        return
-    rows = store.read_table(sweep_dir, "sweep").to_pylist()
-    for kk, run_dir in run_dirs.items():
-        held = [f"{r['covered']}" for r in rows if r["k"] == kk]
-        objects = next((r["objects"] for r in rows if r["k"] == kk), 0)
-        typer.echo(f"  K = {kk} ({run_dir.name}): objects held of {objects} with 0, 1, ... "
-                   f"designs printed: {', '.join(held)}")
-    typer.echo(f"  {verdict_line(sweep_dir)}")
+    for line in sweep_lines(sweep_dir, run_dirs):
+        typer.echo(f"  {line}")
     typer.echo(f"sweep: {sweep_dir / 'sweep.html'}")
 
 
@@ -619,16 +611,16 @@ def recommend(
             raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge run` or "
                                 f"`tipforge evaluate` first")
         coverage.LoadRule(load, safety_factor, density)  # its values checked before any work
-        plans = read_evaluated(run_dir, "plans").to_pandas()
-        designs = tuple(dict.fromkeys(t for t in (*plans.tip_a, *plans.tip_b)
-                                      if t != recommendation.FLAT))
-        recommendation.check_budgets(designs, mounts, print_)
         evaluated = manifest.get("catalogs", {}).get("benchmark", {}).get("path")
         if benchmark is None and evaluated is None:
             raise TipforgeError(f"recommend: {run_dir} records no evaluation: run `tipforge "
                                 f"evaluate` first")
-        coverage.check_evaluated(load_catalog(benchmark or evaluated).objects, plans,
-                                 str(run_dir))
+        catalog = load_catalog(benchmark or evaluated)
+        plans = read_evaluated(run_dir, "plans", catalog.name).to_pandas()
+        designs = tuple(dict.fromkeys(t for t in (*plans.tip_a, *plans.tip_b)
+                                      if t != recommendation.FLAT))
+        recommendation.check_budgets(designs, mounts, print_)
+        coverage.check_evaluated(catalog.objects, plans, str(run_dir))
         _check_runner(runner, None, None)
         from flows.recommend import recommend as recommend_flow
 

@@ -5,7 +5,7 @@ and ``physics_check`` (:mod:`tipforge.store`: each row's ``benchmark``). Whateve
 for one evaluation (the report, the summaries, the physics check, the recommendation) reads
 them here: the rows of one benchmark, by default the one the run's last evaluation read (its
 manifest's ``catalogs.benchmark``), together with rows from before the column existed (null:
-a run of that age kept one benchmark's rows only).
+a run of that age kept one benchmark's rows only, and the next evaluation names them).
 """
 
 from __future__ import annotations
@@ -28,14 +28,6 @@ def evaluated_benchmark(manifest: dict[str, Any]) -> str | None:
     record = manifest.get("catalogs", {}).get("benchmark")
     name = record.get("name") if isinstance(record, dict) else None
     return str(name) if name is not None else None
-
-
-def earlier_benchmark(manifest: dict[str, Any]) -> str | None:
-    """The catalog the evaluation before the last one read (None: none before it): whose rows
-    are those a table holds from before the ``benchmark`` column."""
-    names = [s.get("catalogs", {}).get("benchmark", {}).get("name")
-             for s in manifest.get("stages", []) if s.get("stage") == "evaluate"]
-    return str(names[-2]) if len(names) >= 2 and names[-2] is not None else None
 
 
 def read_evaluated(run_dir: str | Path, name: str, benchmark: str | None = None) -> pa.Table:
