@@ -9,7 +9,7 @@ import pyarrow as pa
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge import coverage, recommendation, store
+from tipforge import coverage, recommendation
 from tipforge.catalog import load_catalog
 from tipforge.runview import read_evaluated
 
@@ -21,16 +21,10 @@ def recommend(run_dir: Path, benchmark: str, rule: coverage.LoadRule, mounts: in
     """The ``coverage`` and ``recommendation`` tables of the run for ``benchmark``'s
     objects."""
     catalog = load_catalog(benchmark)
-    plans = read_evaluated(run_dir, "plans", catalog.name).to_pandas()
-    stability = read_evaluated(run_dir, "stability", catalog.name).to_pandas()
-    objects = catalog.objects
-    coverage.check_evaluated(objects, plans, str(run_dir))
-    frame = coverage.coverage(plans[plans.object.isin([o.name for o in objects])], stability,
-                              coverage.catalog_loads(objects, rule))
-    rec = recommendation.recommend(frame, mounts, prints, rule.describe())
-    return {"coverage": store.rows_table("coverage", coverage.coverage_rows(frame)),
-            "recommendation": store.rows_table("recommendation",
-                                               recommendation.recommendation_rows(rec))}
+    return recommendation.recommendation_tables(
+        catalog.objects, read_evaluated(run_dir, "plans", catalog.name).to_pandas(),
+        read_evaluated(run_dir, "stability", catalog.name).to_pandas(), rule, mounts, prints,
+        str(run_dir))
 
 
 @task(name="recommend-catalog", cache_policy=NO_CACHE)
