@@ -17,7 +17,7 @@ from tasks import persist
 from tasks import report as r
 from tipforge import designing
 from tipforge.catalog import shipped_catalog
-from tipforge.defaults import BASIN_HOPS, DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
+from tipforge.run_config import RunConfig, run_config
 
 
 def design_steps(run: Path, training: str, params: designing.DesignParams) -> dict[str, Path]:
@@ -58,12 +58,14 @@ def design_steps(run: Path, training: str, params: designing.DesignParams) -> di
     return {"contact_areas": areas_path, "differences": differences_path, **paths}
 
 
-def run_design(run: Path, training: str, params: designing.DesignParams,
-               final: bool) -> dict[str, Path]:
-    """The design stage recorded in the manifest: begun, its steps, ended (failed with the
-    first error if a step raised; the run ends with it when ``final``)."""
+def run_design(run: Path, config: RunConfig, final: bool) -> dict[str, Path]:
+    """The design stage of ``config`` recorded in the manifest: begun, its steps, ended (failed
+    with the first error if a step raised; the run ends with it when ``final``)."""
+    training = config.training or str(shipped_catalog("training"))
+    params = config.design_params()
     persist.begin_stage.submit(run, "design", params.as_dict(), {"training": training},
-                               params.seed).result()
+                               params.seed,
+                               config=config.resolved(training).as_mapping()).result()
     paths, seconds = recorded_steps(run, "design", design_steps, run, training, params)
     persist.end_stage.submit(run, "design", "completed", "", {"design": seconds},
                              final).result()
@@ -71,15 +73,12 @@ def run_design(run: Path, training: str, params: designing.DesignParams,
 
 
 @flow(name="design", log_prints=True)
-def design(training: str | None = None, run_dir: str | None = None, runs_root: str = "runs",
-           seed: int = DEFAULT_SEED, density: float = SAMPLING_DENSITY, k: int | None = None,
-           k_max: int = K_MAX, clustering: str = "exact",
-           hops: int = BASIN_HOPS) -> dict[str, Any]:
-    """Design fingertips from the training catalog (default: shipped) into ``run_dir`` (default:
-    a new directory under ``runs_root``), record it and build the report."""
-    training = training or str(shipped_catalog("training"))
-    params = designing.DesignParams(density=density, seed=seed, k=k, k_max=k_max,
-                                    clustering=clustering, hops=hops)
+def design(config: dict[str, Any] | None = None, run_dir: str | None = None,
+           runs_root: str = "runs") -> dict[str, Any]:
+    """Design fingertips as ``config`` says (a run configuration, the shape of a ``--config``
+    file: :mod:`tipforge.run_config`; its training catalog, default shipped) into ``run_dir``
+    (default: a new directory under ``runs_root``), record it and build the report."""
+    cfg = run_config(config, "the design flow's config")
     run = Path(run_dir) if run_dir else persist.reserve_run.submit(runs_root).result()
-    paths = run_design(run, training, params, final=True)
+    paths = run_design(run, cfg, final=True)
     return {"run_dir": run, "report": report(run, publish=False), **paths}

@@ -21,13 +21,9 @@ from tasks import persist
 from tasks import report as r
 from tipforge import evaluation, plan_parts
 from tipforge.coverage import LoadRule
-from tipforge.defaults import (
-    DEFAULT_MOUNTS,
-    DEFAULT_SEED,
-    PIPELINE_PLANNER_ITERATIONS,
-    PIPELINE_ROBUSTNESS_SAMPLES,
-)
+from tipforge.defaults import DEFAULT_MOUNTS
 from tipforge.errors import TipforgeError
+from tipforge.run_config import RunConfig, run_config
 
 
 def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
@@ -50,17 +46,18 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
     return r.evaluation_summary.submit(run).result()
 
 
-def run_evaluate(run: Path, benchmark: str | None, params_in: dict[str, Any]
-                 ) -> State[dict[str, Any]]:
-    """The evaluate stage recorded in the manifest; ends Completed when every plan was made
-    (feasible or not), Failed with the count and the first reason when some object could not
-    be planned."""
-    path, gripper = t.inputs.submit(benchmark, params_in.get("planner", "realistic"),
-                                    params_in.get("gripper")).result()
-    params = evaluation.evaluate_params(**{**params_in, "gripper": gripper})
+def run_evaluate(run: Path, config: RunConfig) -> State[dict[str, Any]]:
+    """The evaluate stage of ``config`` recorded in the manifest; ends Completed when every
+    plan was made (feasible or not), Failed with the count and the first reason when some
+    object could not be planned."""
+    e = config.evaluate
+    path, gripper = t.inputs.submit(config.benchmark, e.planner, e.gripper).result()
+    params = config.evaluate_params(gripper)
     persist.name_unnamed_rows.submit(run).result()  # before this evaluation is recorded
     persist.begin_stage.submit(run, "evaluate", params.as_dict(),
-                               {"benchmark": path, "gripper": gripper}, params.seed).result()
+                               {"benchmark": path, "gripper": gripper}, params.seed,
+                               config=config.resolved(benchmark=path, gripper=gripper
+                                                      ).as_mapping()).result()
     summary, seconds = recorded_steps(run, "evaluate", evaluate_steps, run, path, params)
     status = "failed" if summary["failed"] else "completed"
     persist.end_stage.submit(run, "evaluate", status, summary["failure"],
@@ -77,17 +74,12 @@ def run_evaluate(run: Path, benchmark: str | None, params_in: dict[str, Any]
 
 
 @flow(name="evaluate", log_prints=True)
-def evaluate(run_dir: str, benchmark: str | None = None, seed: int = DEFAULT_SEED,
-             iterations: int = PIPELINE_PLANNER_ITERATIONS,
-             robustness_samples: int = PIPELINE_ROBUSTNESS_SAMPLES,
-             pairs: list[str] | None = None, planner: str = "realistic",
-             gripper: str | None = None) -> State[dict[str, Any]]:
-    """Plan and score every (object, pair) of the benchmark (default: shipped) with the
-    fingertips of ``run_dir``, record the evaluation and rebuild the report."""
+def evaluate(run_dir: str, config: dict[str, Any] | None = None) -> State[dict[str, Any]]:
+    """Plan and score every (object, pair) of the benchmark with the fingertips of
+    ``run_dir`` as ``config`` says (a run configuration, the shape of a ``--config`` file:
+    :mod:`tipforge.run_config`; its benchmark catalog, default shipped, and its evaluate
+    settings), record the evaluation and rebuild the report."""
     run = Path(run_dir)
-    state = run_evaluate(run, benchmark, {"seed": seed, "iterations": iterations,
-                                          "robustness_samples": robustness_samples,
-                                          "pairs": pairs, "planner": planner,
-                                          "gripper": gripper})
+    state = run_evaluate(run, run_config(config, "the evaluate flow's config"))
     report(run)
     return state

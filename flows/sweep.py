@@ -14,38 +14,24 @@ from flows import progress
 from flows.pipeline import pipeline_steps
 from tasks import persist
 from tasks import sweep as t
-from tipforge import designing
-from tipforge.catalog import shipped_catalog
-from tipforge.defaults import (
-    BASIN_HOPS,
-    DEFAULT_SEED,
-    PIPELINE_PLANNER_ITERATIONS,
-    PIPELINE_ROBUSTNESS_SAMPLES,
-    SAMPLING_DENSITY,
-)
 from tipforge.errors import TipforgeError
+from tipforge.run_config import run_config
+from tipforge.sweep import sweep_config
 
 
 @flow(name="k-sweep", log_prints=True)
-def k_sweep(sweep_dir: str, run_dirs: dict[int, str], training: str | None = None,
-            benchmark: str | None = None, seed: int = DEFAULT_SEED,
-            density: float = SAMPLING_DENSITY, iterations: int = PIPELINE_PLANNER_ITERATIONS,
-            robustness_samples: int = PIPELINE_ROBUSTNESS_SAMPLES, planner: str = "realistic",
-            gripper: str | None = None, hops: int = BASIN_HOPS) -> State[dict[str, Any]]:
-    """Design with K primitives into ``run_dirs[K]`` for every K, evaluate each on the
-    benchmark (default: shipped) and recommend, then write ``sweep_dir``'s ``sweep`` table and
+def k_sweep(sweep_dir: str, run_dirs: dict[int, str], config: dict[str, Any] | None = None
+            ) -> State[dict[str, Any]]:
+    """The pipeline of ``config`` (a run configuration: :mod:`tipforge.run_config`; its K, pairs
+    and physics set by the sweep) with K primitives into ``run_dirs[K]`` for every K, each
+    evaluated on the benchmark and recommended, then ``sweep_dir``'s ``sweep`` table and
     ``sweep.html``."""
-    train = training or str(shipped_catalog("training"))
+    cfg = run_config(config, "the k-sweep flow's config")
     runs = {int(k): Path(d) for k, d in run_dirs.items()}
     failed = []
     for done, (k, run) in enumerate(runs.items(), start=1):
         try:
-            state = pipeline_steps(run, train, benchmark,
-                                   designing.DesignParams(density=density, seed=seed, k=k,
-                                                          hops=hops),
-                                   {"seed": seed, "iterations": iterations,
-                                    "robustness_samples": robustness_samples, "pairs": None,
-                                    "planner": planner, "gripper": gripper}, physics=False)
+            state = pipeline_steps(run, sweep_config(cfg, k))
             if state.is_failed():
                 failed.append(f"K = {k}: {state.message}")
         except TipforgeError as exc:  # that K's failure (recorded in its run); the others go on

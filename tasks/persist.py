@@ -28,12 +28,13 @@ def reserve_run(runs_root: str) -> Path:
 @task(name="begin-stage", task_run_name="begin-{stage}", **IO)
 def begin_stage(run_dir: Path, stage: str, parameters: dict[str, Any],
                 catalogs: dict[str, str | None], seed: int | None,
-                optional: bool = False) -> dict[str, Any]:
-    """Record in the manifest that ``stage`` starts: its parameters, seed and the catalogs it
-    reads (by path; their digests are taken now); an ``optional`` stage (a check) does not
-    decide the run's outcome."""
+                optional: bool = False, config: dict[str, Any] | None = None
+                ) -> dict[str, Any]:
+    """Record in the manifest that ``stage`` starts: its parameters, seed, the catalogs it
+    reads (by path; their digests are taken now) and its run configuration; an ``optional``
+    stage (a check) does not decide the run's outcome."""
     return runs.begin_stage(run_dir, stage, parameters, runs.catalog_records(catalogs), seed,
-                            optional=optional)
+                            optional=optional, config=config)
 
 
 @task(name="end-stage", task_run_name="end-{stage}", **IO)

@@ -194,7 +194,7 @@ def pipeline_run(prefect_api: dict[str, str],
     given as a file:// URL, run once for the session."""
     from typer.testing import CliRunner
 
-    from tipforge.cli import app
+    from cli import app
 
     base = tmp_path_factory.mktemp("pipeline")
     (base / "cat").mkdir()

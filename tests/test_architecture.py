@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from cli import app
 from tests.conftest import EPHEMERAL_PREFECT_HOME, ROOT
 from tipforge import provenance
-from tipforge.cli import app
 
 CORE = ROOT / "src" / "tipforge"
 
@@ -45,13 +45,32 @@ def test_the_core_imports_one_way():
         text = (CORE / f"{name.removeprefix('tipforge.') or '__init__'}.py").read_text() \
             if name != "tipforge" else (CORE / "__init__.py").read_text()
         for node in ast.walk(ast.parse(text)):
-            if name == "tipforge.cli":
-                continue
             modules = ([node.module] if isinstance(node, ast.ImportFrom) and node.module else
                        [a.name for a in node.names] if isinstance(node, ast.Import) else [])
             for module in modules:  # `from prefect import x` and `import prefect` alike
-                assert module.split(".")[0] not in ("flows", "tasks", "reports", "prefect"), \
-                    (name, module)
+                assert module.split(".")[0] not in ("flows", "tasks", "reports", "cli",
+                                                    "prefect"), (name, module)
+
+
+def _imported_packages(folder: str) -> set[tuple[str, str]]:
+    """(file, top-level package) of every import in ``folder``'s modules."""
+    found = set()
+    for path in (ROOT / folder).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            modules = ([node.module] if isinstance(node, ast.ImportFrom) and node.module else
+                       [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            found |= {(str(path.relative_to(ROOT)), m.split(".")[0]) for m in modules}
+    return found
+
+
+def test_the_command_line_is_the_top_floor():
+    """Nothing below the command line imports it; the report and the tasks do not reach the
+    flows; the command line imports Prefect only inside its commands (``import cli`` stays
+    light, test_cli.py)."""
+    for folder in ("src/tipforge", "flows", "tasks", "reports"):
+        assert not {f for f, m in _imported_packages(folder) if m == "cli"}, folder
+    for folder in ("tasks", "reports"):
+        assert not {f for f, m in _imported_packages(folder) if m == "flows"}, folder
 
 
 @pytest.mark.slow
@@ -62,7 +81,7 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
     reached = provenance.reach(provenance.function_modules(fn))
     assert "tipforge.planner" in reached and "tipforge.stability" in reached
     assert not {"reports.summary", "reports.build", "tipforge.clustering",
-                "tipforge.designing", "tipforge.cli"} & set(reached)
+                "tipforge.designing", "cli"} & set(reached)
     before = provenance.code_digest(fn)
     real = provenance.module_file
 
@@ -228,7 +247,7 @@ def test_the_package_installs_and_runs_from_anywhere(tmp_path):
            "PREFECT_HOME": str(EPHEMERAL_PREFECT_HOME)}
     (elsewhere / "one.yaml").write_text("catalog: one\nobjects:\n  - name: block\n"
                                         "    shape: {type: box, extents: [0.04, 0.05, 0.06]}\n")
-    code = ("import sys; from tipforge.cli import main; sys.argv = ['tipforge', *sys.argv[1:]]; "
+    code = ("import sys; from cli import main; sys.argv = ['tipforge', *sys.argv[1:]]; "
             "main()")
     check = subprocess.run([sys.executable, "-c", code, "catalog", "check"], cwd=elsewhere,
                            env=env, capture_output=True, text=True, timeout=300)
@@ -263,12 +282,11 @@ def test_compare_runs_finds_a_changed_value(tmp_path):
 
 #: Where the size limits do not hold yet (the rest of the architecture step): each may shrink,
 #: none may grow, and nothing may join.
-OVER_MODULES = {"src/tipforge/candidates.py": 513, "src/tipforge/cli.py": 773,
+OVER_MODULES = {"src/tipforge/candidates.py": 513,
                 "src/tipforge/clustering.py": 699, "src/tipforge/fingertip.py": 681,
                 "src/tipforge/gripper.py": 581, "src/tipforge/planner.py": 946,
                 "src/tipforge/store.py": 663}
 OVER_FUNCTIONS = {("src/tipforge/candidates.py", "extract_areas"): 74,
-                  ("src/tipforge/cli.py", "run"): 67,
                   ("src/tipforge/clustering.py", "cluster"): 71,
                   ("src/tipforge/clustering.py", "solve_suffix"): 67,
                   ("src/tipforge/fingertip.py", "design"): 80,
@@ -280,7 +298,7 @@ MAX_MODULE_LINES, MAX_FUNCTION_LINES = 500, 60
 def test_modules_and_functions_stay_small():
     """No module over 500 lines, no function over 60, in the core, the flows, the tasks and
     the report, but for the listed ones, which may not grow."""
-    for folder in ("src/tipforge", "flows", "tasks", "reports"):
+    for folder in ("src/tipforge", "flows", "tasks", "reports", "cli"):
         for path in sorted((ROOT / folder).rglob("*.py")):
             rel = str(path.relative_to(ROOT))
             text = path.read_text(encoding="utf-8")

@@ -3,10 +3,10 @@ from __future__ import annotations
 import pytest
 from typer.testing import CliRunner
 
+from cli import app
 from tests.conftest import PipelineRun
 from tipforge import runs, store
 from tipforge.catalog import load_catalog, shipped_catalog
-from tipforge.cli import app
 from tipforge.defaults import DEFAULT_SEED
 
 runner = CliRunner()
@@ -108,7 +108,7 @@ def test_core_and_cli_import_without_prefect():
     import subprocess
     import sys
 
-    code = ("import sys, tipforge, tipforge.cli, tipforge.designing, tipforge.evaluation, "
-            "tipforge.store, tipforge.runs; "
+    code = ("import sys, tipforge, cli, tipforge.designing, tipforge.evaluation, "
+            "tipforge.store, tipforge.runs, tipforge.run_config; "
             "assert not [m for m in sys.modules if m.startswith('prefect')], 'prefect loaded'")
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -20,6 +20,7 @@ import pyarrow as pa
 import pytest
 from typer.testing import CliRunner
 
+from cli import app
 from reports import summary
 from tests.conftest import (
     EPHEMERAL_PREFECT_HOME,
@@ -29,7 +30,6 @@ from tests.conftest import (
     free_port,
 )
 from tipforge import designing, evaluation, plan_parts, runs, store
-from tipforge.cli import app
 from tipforge.errors import TipforgeError
 from tipforge.provenance import input_digest
 
@@ -293,8 +293,9 @@ def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, st
             assert [s.schedule.cron for s in deployment.schedules] == ["0 3 * * *"]
             started = subprocess.run(
                 [str(Path(sys.executable).parent / "prefect"), "deployment", "run",
-                 "pipeline/tipforge", "--params", json.dumps({"pairs": ["I-II"],
-                                                            "robustness_samples": 4})],
+                 "pipeline/tipforge", "--params", json.dumps({"config": {
+                     "benchmark": str(bench),
+                     "evaluate": {"pairs": ["I-II"], "robustness_samples": 4}}})],
                 env=prefect_api, capture_output=True, text=True, timeout=120)
             assert started.returncode == 0, started.stdout + started.stderr
             (flow_run_id,) = set(re.findall(r"UUID: ([0-9a-f-]{36})", started.stdout))
@@ -595,7 +596,7 @@ def test_k_sweep_designs_every_k_on_the_same_areas_and_says_which_holds_most(
         "    shape: {type: capsule, radius: 0.018, height: 0.04}\n")
     runs_root = tmp_path / "runs"
     for args, says in ((["--k-sweep", "3..2"], "low ≤ high"),
-                       (["--k-sweep", "1..2", "--k", "2"], "--k cannot be given with it")):
+                       (["--k-sweep", "1..2", "--k", "2"], "design.k (--k) cannot be set with it")):
         bad = CliRunner().invoke(app, ["run", "--runs-root", str(runs_root), *args])
         assert bad.exit_code == 2 and says in bad.output, bad.output
         assert not runs_root.exists() or not any(runs_root.iterdir())  # before any work

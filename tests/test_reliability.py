@@ -17,10 +17,10 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
+from cli import app
 from tests.conftest import PipelineRun
 from tipforge import plan_parts, runs, store
 from tipforge.catalog import MAX_NAME_CHARS, load_catalog
-from tipforge.cli import app
 from tipforge.errors import GeometryError, TipforgeError
 from tipforge.sampling import sample_surface
 from tipforge.shapes import build_mesh, build_shape
@@ -453,7 +453,7 @@ def test_an_api_url_with_no_prefect_behind_it_is_one_line_before_any_run(tmp_pat
     env = {**os.environ, "PREFECT_API_URL": url}
     try:
         args = {"run": ["run", "--runs-root", str(tmp_path / "runs")], "serve": ["serve"]}
-        result = subprocess.run([sys.executable, "-m", "tipforge.cli", *args[command]], env=env,
+        result = subprocess.run([sys.executable, "-m", "cli", *args[command]], env=env,
                                 capture_output=True, text=True, timeout=300, cwd=tmp_path)
         assert result.returncode == 2, result.stdout + result.stderr
         line = _one_line_error(result.stdout + result.stderr)

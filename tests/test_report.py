@@ -11,11 +11,11 @@ import pyarrow as pa
 import pytest
 from typer.testing import CliRunner
 
+from cli import app
 from reports import build_index, build_report
 from reports.build import BUILD_MARK
 from tests.conftest import EVIL, PipelineRun
 from tipforge import store
-from tipforge.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / ".test-output"

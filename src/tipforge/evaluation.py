@@ -23,6 +23,7 @@ from tipforge.defaults import (
     MAX_ROBUSTNESS_SAMPLES,
     PIPELINE_PLANNER_ITERATIONS,
     PIPELINE_ROBUSTNESS_SAMPLES,
+    SAMPLING_DENSITY,
 )
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
@@ -200,10 +201,12 @@ PLANNER_MODES = ("realistic", "paper")
 def evaluate_params(seed: int = DEFAULT_SEED, iterations: int = PIPELINE_PLANNER_ITERATIONS,
                     robustness_samples: int = PIPELINE_ROBUSTNESS_SAMPLES,
                     pairs: list[str] | None = None, planner: str = "realistic",
-                    gripper: str | None = None) -> EvaluateParams:
-    """:class:`EvaluateParams` from the flow's plain parameters: pairs as "I-II" strings, the
-    planner's mode ("realistic" or "paper", Algorithm 2 to the letter) and a gripper file
-    (YAML, :func:`tipforge.gripper.load_gripper`; default Baxter's electric gripper)."""
+                    gripper: str | None = None, density: float = SAMPLING_DENSITY
+                    ) -> EvaluateParams:
+    """:class:`EvaluateParams` from plain values (:class:`tipforge.run_config.RunConfig`): pairs
+    as "I-II" strings, the planner's mode ("realistic" or "paper", Algorithm 2 to the letter), a
+    gripper file (YAML, :func:`tipforge.gripper.load_gripper`; default Baxter's electric
+    gripper) and the surface samples per m² of the planner and the stability model."""
     from tipforge.gripper import GripperSpec, load_gripper
 
     parsed = None
@@ -223,11 +226,12 @@ def evaluate_params(seed: int = DEFAULT_SEED, iterations: int = PIPELINE_PLANNER
         if gripper is not None:
             raise EvaluationError("evaluate: the paper's planner has no gripper model: drop "
                                   "--gripper or use --planner realistic")
-        params = PlannerParams.paper(iterations=iterations)
+        params = PlannerParams.paper(iterations=iterations, density=density)
     else:
         spec = GripperSpec() if gripper is None else load_gripper(gripper)
-        params = PlannerParams(iterations=iterations, gripper=spec)
-    return EvaluateParams(planner=params, robustness_samples=robustness_samples, seed=seed,
+        params = PlannerParams(iterations=iterations, gripper=spec, density=density)
+    return EvaluateParams(planner=params, stability=StabilityParams(density=density),
+                          robustness_samples=robustness_samples, seed=seed,
                           pairs=None if parsed is None else tuple(parsed))
 
 

@@ -240,13 +240,15 @@ def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
 
 def begin_stage(run_dir: str | Path, stage: str, parameters: Mapping[str, Any],
                 catalogs: Mapping[str, Any], seed: int | None = None,
-                extra: Mapping[str, Any] | None = None, optional: bool = False
-                ) -> dict[str, Any]:
+                extra: Mapping[str, Any] | None = None, optional: bool = False,
+                config: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Record that ``stage`` starts in ``run_dir`` (created if missing): the run is
     ``running``, owned by this process, and the stage's parameters, seed and catalogs are
     appended to its history (an ``optional`` stage, a check, does not decide the run's outcome:
-    killed, it leaves the run as it was). A stage an earlier, gone process left ``running`` is
-    recorded ``interrupted`` first. Returns the manifest."""
+    killed, it leaves the run as it was); ``config``, the stage's run configuration
+    (:meth:`tipforge.run_config.RunConfig.as_mapping`), becomes the run's
+    (:func:`recorded_config`). A stage an earlier, gone process left ``running`` is recorded
+    ``interrupted`` first. Returns the manifest."""
     run = Path(run_dir)
     run.mkdir(parents=True, exist_ok=True)
     try:
@@ -271,9 +273,27 @@ def begin_stage(run_dir: str | Path, stage: str, parameters: Mapping[str, Any],
         "seed": seed if seed is not None else current.get("seed"),
         "versions": package_versions(), "git_revision": git_revision(),
     }
+    if config is not None:
+        manifest["config"] = recorded_config(current.get("config"), stage, config)
     manifest.pop("finished", None)
     write_manifest(run, manifest)
     return manifest
+
+
+def recorded_config(previous: Mapping[str, Any] | None, stage: str,
+                    config: Mapping[str, Any]) -> dict[str, Any]:
+    """The run's configuration after ``stage`` began with ``config``: the design stage's whole
+    (a new design makes what came after it stale), the evaluate stage's benchmark and
+    evaluation over the design the run has, the physics stage's check, so the record
+    reproduces the run however its stages were started."""
+    if stage == "design" or not previous:
+        return dict(config)
+    if stage == "evaluate":
+        return {**previous, "benchmark": config.get("benchmark"),
+                "evaluate": config.get("evaluate")}
+    if stage == "physics":
+        return {**previous, "physics": True}
+    return dict(previous)
 
 
 def end_stage(run_dir: str | Path, stage: str, status: str, message: str = "",

@@ -16,6 +16,7 @@ from typing import Any
 from tipforge.catalog import show
 from tipforge.defaults import K_MAX
 from tipforge.errors import TipforgeError
+from tipforge.run_config import RunConfig
 
 
 class SweepError(TipforgeError):
@@ -49,6 +50,23 @@ def parse_k_sweep(text: str) -> list[int]:
         raise SweepError(f"--k-sweep: expected at least two K to compare (one K is --k), got "
                          f"{show(raw)}")
     return ks
+
+
+def check_sweep_config(config: RunConfig) -> RunConfig:
+    """``config`` if a sweep can run it: the sweep sets K, its pairs follow from K, and the
+    physics check is one run's (each raises, naming the key, when the config sets it)."""
+    for key, given in (("design.k (--k)", config.design.k is not None),
+                       ("evaluate.pairs (--pair)", config.evaluate.pairs is not None),
+                       ("physics (--physics)", config.physics)):
+        if given:
+            raise SweepError(f"--k-sweep: {key} cannot be set with it (the sweep sets K, its "
+                             f"pairs follow from K, the physics check is one run's)")
+    return config
+
+
+def sweep_config(config: RunConfig, k: int) -> RunConfig:
+    """The run configuration of the sweep's run with K primitives."""
+    return check_sweep_config(config).with_k(k)
 
 
 @dataclass(frozen=True)

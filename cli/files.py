@@ -1,0 +1,122 @@
+"""The commands on a run's files and on input files: ``report``, ``export`` (printable
+fingertips), ``catalog check`` and ``config show`` / ``config check``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.app import app, catalog_app, config_app
+from cli.policy import command
+from tipforge.catalog import load_catalog, shipped_catalog
+from tipforge.errors import TipforgeError
+
+
+@app.command()
+def report(
+    run_dir: Annotated[Path, typer.Argument(help="A finished run directory (runs/<run-id>)")],
+) -> None:
+    """Build RUN_DIR/report.html from the run's tables (and the runs index beside it)."""
+    with command():
+        from reports import build_index, build_report
+        from reports.build import ForeignIndexError
+        from tipforge.runs import read_manifest
+
+        read_manifest(run_dir)  # a run directory, or a clear error
+        path = build_report(run_dir)
+        try:
+            build_index(run_dir.parent)
+        except ForeignIndexError as exc:  # the report stands; the other file is kept
+            typer.echo(f"tipforge: runs index not written: {exc}", err=True)
+        typer.echo(f"report: {path}")
+
+
+@app.command()
+def export(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory with fingertip designs")],
+    out: Annotated[Path, typer.Option(help="Directory to write the files into")] = Path("."),
+    fingertip: Annotated[list[str] | None, typer.Option(
+        help="Fingertip to export, e.g. II (repeatable; default: all, flat included)")] = None,
+) -> None:
+    """Write printable fingertip solids (STL and 3MF, millimetres) of RUN_DIR's designs."""
+    with command():
+        from tipforge import designing, store
+
+        path = run_dir / "fingertips.parquet"
+        if not path.is_file():
+            raise TipforgeError(f"{run_dir} has no fingertip designs (fingertips.parquet)")
+        above = next((p for p in (out, *out.parents) if p.exists()), out)
+        if not above.is_dir():
+            raise TipforgeError(f"export --out {out}: expected a directory, but {above} is a "
+                                f"file")
+        for name in fingertip or store.fingertip_names(path):
+            row = designing.stored_fingertip(path, name)
+            for f in designing.export_printables(out, name, store.design_from_row(row)):
+                typer.echo(f"fingertip {name}: {f}")
+
+
+@catalog_app.command("check")
+def catalog_check(
+    paths: Annotated[list[Path] | None, typer.Argument(help="Catalog files (default: shipped)")]
+    = None,
+) -> None:
+    """Validate catalog files and build every object's mesh."""
+    with command():
+        from tipforge.gripper import GripperSpec, load_gripper, width_lower_bound
+        from tipforge.shapes import build_mesh
+
+        for path in paths or [shipped_catalog("training"), shipped_catalog("benchmark")]:
+            cat = load_catalog(path)
+            grip = GripperSpec() if cat.gripper is None else load_gripper(cat.gripper)
+            for obj in cat.objects:
+                mesh = build_mesh(obj)
+                width = width_lower_bound(mesh)
+                fits = ("" if width is None or width <= grip.opening_max else
+                        f", too large for gripper {grip.name!r} (at least {width * 1e3:.1f} mm "
+                        f"wide in every direction, it opens {grip.opening_max * 1e3:.1f} mm)")
+                typer.echo(f"{cat.name}: {obj.name}: {len(mesh.faces)} faces, "
+                           f"extents {[round(float(e), 4) for e in mesh.extents]} m, "
+                           f"watertight={mesh.is_watertight}, grasps={len(obj.grasps)}{fits}")
+            typer.echo(f"{path}: ok ({len(cat.objects)} objects)")
+
+
+@config_app.command("show")
+def config_show(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory")],
+) -> None:
+    """Print RUN_DIR's run configuration as YAML: `tipforge run --config` of it makes the same
+    run again (the catalogs and gripper it read, by path)."""
+    with command():
+        import yaml
+
+        from tipforge.run_config import run_config
+        from tipforge.runs import read_manifest
+
+        recorded = read_manifest(run_dir).get("config")
+        if recorded is None:
+            raise TipforgeError(f"{run_dir} records no run configuration (made before "
+                                f"tipforge recorded one: its parameters are in manifest.json)")
+        config = run_config(recorded, f"{run_dir}/manifest.json: config")
+        typer.echo(yaml.safe_dump(config.as_mapping(), sort_keys=False).rstrip())
+
+
+@config_app.command("check")
+def config_check(
+    path: Annotated[Path, typer.Argument(help="A run configuration file (YAML)")],
+) -> None:
+    """Check a run configuration: its keys and values, its catalogs and gripper file, and that
+    a fixed K and the pairs fit the training catalog; prints it with every default filled."""
+    with command():
+        import yaml
+
+        from cli.stages import checked_design, checked_evaluation
+        from tipforge.evaluation import possible_fingertips
+        from tipforge.run_config import load_run_config
+
+        config = checked_design(load_run_config(path))
+        config = checked_evaluation(config, possible_fingertips(
+            load_catalog(str(config.training)), config.design.k))
+        typer.echo(yaml.safe_dump(config.as_mapping(), sort_keys=False).rstrip())
+        typer.echo(f"{path}: ok")

@@ -1,0 +1,162 @@
+"""Running a flow from a command: Prefect's settings, progress bars, Ctrl-C, the task runner,
+the run directory reserved before and dropped if no flow started in it."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from cli.policy import CommandExit
+from tipforge.errors import TipforgeError
+
+#: Prefect settings of every command that runs a flow; each applies only when the variable is
+#: unset, so a user's own configuration wins. README "Prefect settings" explains each.
+PREFECT_DEFAULTS = {
+    # nothing leaves the machine
+    "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+    "DO_NOT_TRACK": "1",
+    # the ephemeral server's start (its database is made beforehand: flows.runtime.
+    # prepare_database); Prefect's default 20 s is short for a loaded 2-core machine
+    "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
+    # the console shows tipforge's progress; Prefect's INFO lines still reach the API (the UI)
+    "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
+    # bad input (a TipforgeError) in one line on the console, bugs with their traceback
+    "PREFECT_LOGGING_HANDLERS_CONSOLE_CLASS": "flows.logs.ConsoleHandler",
+    # the task-run recorder writes events in batches every half second instead of one by one
+    # every 5 s, so it keeps up with hundreds of short tasks and settles quickly at exit
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "100",
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "0.5",
+}
+
+
+def prefect_environment(verbose: bool = False) -> None:
+    os.environ.setdefault("PREFECT_HOME", str(Path.cwd() / ".prefect"))
+    for key, value in PREFECT_DEFAULTS.items():
+        os.environ.setdefault(key, value)
+    if verbose:
+        os.environ["PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL"] = "INFO"
+
+
+@contextmanager
+def progress_bars() -> Iterator[Callable[[str, int, int, str], None]]:
+    """Rich progress bars, one per stage, fed by :mod:`flows.progress`."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from flows import progress
+
+    console = Console(stderr=False, highlight=False)
+    bars = Progress(TextColumn("  {task.fields[stage]:<18}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=console,
+                    transient=False, disable=not console.is_terminal)
+    ids: dict[str, Any] = {}
+
+    def listener(stage: str, done: int, total: int, message: str) -> None:
+        if not console.is_terminal:  # logs and CI: one line per step
+            typer.echo(f"  {stage} {done}/{total}" + (f": {message}" if message else ""))
+            return
+        if stage not in ids:
+            ids[stage] = bars.add_task(stage, total=total, stage=stage, last="")
+        bars.update(ids[stage], completed=done, total=total, last=message[:60])
+
+    progress.subscribe(listener)
+    try:
+        with bars:
+            yield listener
+    finally:
+        progress.unsubscribe(listener)
+
+
+def stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
+    """Ctrl-C while a flow runs: record the run interrupted, say so in one line and exit at
+    once (130). Plans still running are abandoned, not waited for; every finished one is
+    already in its part file (atomic writes), the API server stops with this process
+    (flows.guard), and running the command again resumes from the cache. (SIGTERM stays
+    Prefect's: its flow engine handles it while a flow runs.)"""
+    name = signal.Signals(signum).name
+    where = ""
+    if run_dir:
+        try:
+            from tipforge.runs import record_interrupted
+
+            record_interrupted(run_dir, f"stopped by {name}")
+            where = f" ({run_dir})"
+        except Exception:  # stopping matters more than the record: the next read settles it
+            pass
+        drop_if_unstarted(Path(run_dir))
+        where = where if Path(run_dir).is_dir() else ""
+    try:  # the signal may come inside a write to these very streams
+        sys.stdout.flush()
+    except Exception:
+        pass
+    os.write(2, f"tipforge: error: stopped by {name}; finished work is kept: run the command "
+                f"again to resume{where}\n".encode())
+    os._exit(128 + signum)
+
+
+def run_flow(flow: Any, runner: str, workers: int | None, dask_address: str | None,
+              **parameters: Any) -> Any:
+    """Run a flow on the chosen task runner (returning its final state) and settle the API
+    before the command exits; the flow's own exception, if it raised one, is raised here.
+    Ctrl-C stops it at once (:func:`stop_now`)."""
+    from flows.runners import task_runner
+    from flows.runtime import api_server, settle
+
+    stop = partial(stop_now, parameters.get("run_dir"))
+    before = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT,)}
+    try:
+        with api_server(runner, dask_address), progress_bars():
+            state = flow.with_options(task_runner=task_runner(runner, workers, dask_address))(
+                **parameters, return_state=True)
+            settle(getattr(state.state_details, "flow_run_id", None))
+    finally:  # a caller's own handlers back (the command line called in-process, as in tests)
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
+    result = state.result(raise_on_failure=False)
+    if isinstance(result, BaseException):
+        raise result
+    return state
+
+
+def check_runner(runner: str, workers: int | None, dask_address: str | None) -> None:
+    from flows.runners import task_runner
+    from flows.runtime import check_api_for_workers
+
+    task_runner(runner, workers, dask_address)
+    check_api_for_workers(runner, dask_address)
+
+
+def reserve(runs_root: str) -> Path:
+    from tipforge.runs import new_run_dir
+
+    return new_run_dir(runs_root)
+
+
+def drop_if_unstarted(run_dir: Path) -> None:
+    """Remove a reserved run directory that no flow started in (nothing was recorded)."""
+    if run_dir.is_dir() and not any(run_dir.iterdir()):
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
+def outcome(state: Any, what: str) -> None:
+    if state.is_failed():
+        raise CommandExit(1, f"{what} finished with failures: {state.message}")
+
+
+def check_physics() -> None:
+    try:
+        import coacd  # noqa: F401
+        import mujoco  # noqa: F401
+    except ImportError as exc:
+        raise TipforgeError(f"physics: needs MuJoCo and CoACD (pip install "
+                            f"'tipforge[physics]'): {exc}") from None
+

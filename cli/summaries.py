@@ -1,0 +1,72 @@
+"""What a command prints of a run it made: the design, the evaluation's summary, the
+recommendation, the physics check's agreement, a K sweep's verdict."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+
+def print_run(run_dir: Path, design: bool = True) -> None:
+    from reports.summary import evaluation_summary, recommendation_lines, stability_summary
+
+    if design:
+        print_design(run_dir)
+    if not (run_dir / "plans.parquet").is_file():
+        return
+    summary = evaluation_summary(run_dir)
+    errors = f", {summary['errors']} of them internal errors" if summary.get("errors") else ""
+    typer.echo(f"  {summary['plans']} plans ({summary['feasible']} feasible, "
+               f"{summary['failed']} failed{errors})")
+    for r in summary["pairs"]:
+        rms = ("-" if r["median_rms_mm"] is None
+               else f"{r['median_rms_mm']:.3f} mm (mean {r['mean_rms_mm']:.3f})")
+        force = ("-" if r["median_break_force_n"] is None
+                 else f"{r['median_break_force_n']:.1f} N (mean {r['mean_break_force_n']:.1f})")
+        typer.echo(f"  {r['pair']:<10} median planner residual {rms}, median break force "
+                   f"{force}")
+    for line in stability_summary(run_dir):
+        typer.echo(f"  {line}")
+    for line in recommendation_lines(run_dir):
+        typer.echo(f"  {line}")
+
+
+def print_design(run_dir: Path) -> None:
+    from reports.summary import design_summary
+    from tipforge import store
+
+    n = store.read_table(run_dir, "contact_areas").num_rows
+    typer.echo(f"  {n} contact areas, difference matrix {n} × {n}")
+    chosen = next(r for r in store.read_table(run_dir, "elbow").to_pylist() if r["chosen"])
+    typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
+               f"({'proven optimal' if chosen['optimal'] else chosen['status']})")
+    for r in design_summary(run_dir):
+        typer.echo(f"  fingertip {r['fingertip']}: {r['areas']} areas, RMS residual "
+                   f"{r['designed_rms_mm']:.3f} mm (least-squares fit: "
+                   f"{r['least_squares_rms_mm']:.3f} mm, flat: {r['flat_rms_mm']:.3f} mm)")
+    typer.echo(f"  printable STL/3MF: {run_dir / 'fingertips'}")
+
+
+def print_sweep(sweep_dir: Path, run_dirs: dict[int, Path]) -> None:
+    from reports.sweep import sweep_lines
+
+    for line in sweep_lines(sweep_dir, run_dirs):
+        typer.echo(f"  {line}")
+    typer.echo(f"sweep: {sweep_dir / 'sweep.html'}")
+
+
+def print_agreement(figures: dict[str, Any]) -> None:
+    """The physics check's agreement figures (:func:`tipforge.physics.agreement`)."""
+    for d, v in figures["directions"].items():
+        rho = ("undefined (" + v["constant"] + ")" if v.get("spearman") is None
+               else f"{v['spearman']:.2f}")
+        typer.echo(f"  {d}: Spearman {rho} over {v['plans']} plans, median MuJoCo / model "
+                   f"{fmt_ratio(v['median_ratio'])}")
+    typer.echo(f"  designed beats flat, both models agree: {figures['beats_flat_agree']}")
+
+
+def fmt_ratio(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
