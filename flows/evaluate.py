@@ -31,15 +31,21 @@ def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
     """The evaluate stage's tasks, wired: returns the evaluation's summary."""
     fingertips = run / "fingertips.parquet"
     name, jobs = t.jobs.submit(benchmark, fingertips, params).result()
-    futures = {t.plan_grasp.submit(fingertips, obj, pair, params, run_id=run.name): (obj, pair)
-               for obj, pair in jobs}
-    for done, fut in enumerate(as_completed(list(futures)), start=1):
-        obj, pair = futures[fut]
-        # called, not submitted: the part is written now, in the flow's thread, instead of
-        # queueing behind every plan still waiting for the task runner's workers
-        message = persist.write_plan(run, obj, pair, fut.result(raise_on_failure=False),
-                                     params, run.name, name)
-        progress.step("plans", done, len(futures), message)
+    # one task per object: its mesh built and the designs read once for all its pairs, and a
+    # few task runs for the API to record instead of one per plan
+    futures = {t.plan_object.submit(fingertips, obj, pairs, params, run_id=run.name):
+               (obj, pairs) for obj, pairs in evaluation.object_jobs(jobs)}
+    done = 0
+    for fut in as_completed(list(futures)):
+        obj, pairs = futures[fut]
+        outcomes: Any = fut.result(raise_on_failure=False)  # data of a Failed state too
+        for i, pair in enumerate(pairs):
+            outcome = outcomes if isinstance(outcomes, BaseException) else outcomes[i]
+            # called, not submitted: the part is written now, in the flow's thread, instead
+            # of queueing behind every plan still waiting for the task runner's workers
+            message = persist.write_plan(run, obj, pair, outcome, params, run.name, name)
+            done += 1
+            progress.step("plans", done, len(jobs), message)
     keys = [plan_parts.part_key(obj.name, evaluation.pair_name(*pair), name)
             for obj, pair in jobs]
     persist.merge_plans.submit(run, keys, name).result()

@@ -1,16 +1,16 @@
-"""Tasks of the evaluate stage: the jobs, and one grasp plan per (object, fingertip pair)
-(:mod:`tipforge.evaluation`)."""
+"""Tasks of the evaluate stage: the jobs, and every grasp plan of one object, one task per
+object (:mod:`tipforge.evaluation`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pyarrow as pa
-from prefect import task
+from prefect import State, task
 from prefect.cache_policies import NO_CACHE
+from prefect.states import Failed
 
 from tasks.caching import COMPUTE
-from tipforge import evaluation
+from tipforge import evaluation, store
 from tipforge.catalog import CatalogObject, load_catalog
 
 
@@ -30,8 +30,18 @@ def jobs(benchmark: str, fingertips_path: Path, params: evaluation.EvaluateParam
     return catalog.name, evaluation.evaluation_jobs(catalog, fingertips_path, params)
 
 
-@task(name="plan-grasp", task_run_name="plan-{obj.name}-{pair[0]}-{pair[1]}", **COMPUTE)
-def plan_grasp(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str],
-               params: evaluation.EvaluateParams, run_id: str = "") -> dict[str, pa.Table]:
-    """Algorithm 2 on the object with the pair, then the pull test and robustness."""
-    return evaluation.plan_tables(fingertips_path, obj, pair, params, run_id)
+@task(name="plan-object", task_run_name="plan-{obj.name}", **COMPUTE)
+def plan_object(fingertips_path: Path, obj: CatalogObject, pairs: list[tuple[str, str]],
+                params: evaluation.EvaluateParams, run_id: str = ""
+                ) -> list[evaluation.PlanOutcome] | State[list[evaluation.PlanOutcome]]:
+    """Algorithm 2 on the object with every pair, each grasp scored by the pull test and
+    robustness (:func:`tipforge.evaluation.object_plans`: the object's mesh built once, the
+    designs read once). An object with a plan that failed or erred ends Failed with every
+    outcome as its data: not cached, so the next run tries it again."""
+    outcomes = evaluation.object_plans(store.load_designs(fingertips_path), obj, pairs, params,
+                                       run_id)
+    failed = [o for o in outcomes if o.tables is None]
+    if failed:
+        return Failed(message=f"{len(failed)} of {len(outcomes)} plans of {obj.name!r} not "
+                              f"made; first: {failed[0].reason}"[:500], data=outcomes)
+    return outcomes

@@ -4,6 +4,7 @@ holds its own tables."""
 
 from __future__ import annotations
 
+import traceback
 from pathlib import Path
 from typing import Any
 
@@ -97,21 +98,21 @@ def export_fingertip(run_dir: Path, name: str, fingertips_path: Path) -> list[Pa
 
 @task(name="write-plan", task_run_name="write-plan-{obj.name}-{pair[0]}-{pair[1]}", **IO)
 def write_plan(run_dir: Path, obj: Any, pair: tuple[str, str],
-               outcome: dict[str, pa.Table] | BaseException, params: evaluation.EvaluateParams,
-               run_id: str, benchmark: str) -> str:
+               outcome: evaluation.PlanOutcome | BaseException,
+               params: evaluation.EvaluateParams, run_id: str, benchmark: str) -> str:
     """One (object, pair)'s part files of the ``benchmark`` catalog; returns the line of
-    progress that says how it went. A plan that raised is recorded with its reason: bad input
-    (a :class:`TipforgeError`) as "failed", anything else as an internal "error", a bug whose
-    traceback goes to the log (the object's other plans and every other object go on)."""
+    progress that says how it went. A plan that was not made is recorded with its reason: bad
+    input as "failed", anything else as an internal "error", a bug whose traceback goes to the
+    log (the object's other plans and every other object go on); ``outcome`` is the exception
+    itself when its object's task raised."""
     if isinstance(outcome, BaseException):
         bug = not isinstance(outcome, TipforgeError)
-        if bug:
-            get_run_logger().error(f"internal error planning {obj.name!r} × "
-                                   f"{evaluation.pair_name(*pair)}", exc_info=outcome)
-        tables = evaluation.failed_plan_tables(obj, pair, params, str(outcome), run_id,
-                                               internal=bug)
-    else:
-        tables = outcome
+        outcome = evaluation.PlanOutcome(pair, reason=str(outcome), internal=bug, traceback="".join(
+            traceback.format_exception(outcome)) if bug else "")
+    if outcome.internal:
+        get_run_logger().error(f"internal error planning {obj.name!r} × "
+                               f"{evaluation.pair_name(*pair)}\n{outcome.traceback}")
+    tables = evaluation.outcome_tables(obj, outcome, params, run_id)
     plan_parts.write_plan_parts(run_dir, obj.name, evaluation.pair_name(*pair), tables, benchmark)
     return evaluation.plan_message(obj.name, pair, tables)
 

@@ -75,9 +75,9 @@ def test_the_command_line_is_the_top_floor():
 
 @pytest.mark.slow
 def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkeypatch, tmp_path):
-    from tasks.evaluate import plan_grasp
+    from tasks.evaluate import plan_object
 
-    fn = plan_grasp.fn
+    fn = plan_object.fn
     reached = provenance.reach(provenance.function_modules(fn))
     assert "tipforge.planner" in reached and "tipforge.stability" in reached
     assert not {"reports.summary", "reports.build", "tipforge.clustering",
@@ -170,21 +170,21 @@ def test_a_bug_inside_a_plan_is_an_internal_error_not_bad_input(prefect_api, mon
     from bad input; the other objects are planned, the command exits 1."""
     from tipforge import evaluation, store
 
-    real = evaluation.plan_tables
+    real = evaluation.plan_pair
 
-    def broken(fingertips_path, obj, pair, params, run_id=""):
-        if obj.name == "bugged":
+    def broken(mesh, too_large, designs, obj, pair, params, run_id=""):
+        if obj.name == "bugged" and pair == ("flat", "flat"):
             raise ZeroDivisionError("an injected bug")
-        return real(fingertips_path, obj, pair, params, run_id)
+        return real(mesh, too_large, designs, obj, pair, params, run_id)
 
-    monkeypatch.setattr(evaluation, "plan_tables", broken)
+    monkeypatch.setattr(evaluation, "plan_pair", broken)
     bench = tmp_path / "b.yaml"
     bench.write_text("catalog: b\nobjects:\n"
                      "  - {name: bugged, shape: {type: box, extents: [0.031, 0.032, 0.033]}}\n"
                      "  - {name: fine, shape: {type: box, extents: [0.034, 0.035, 0.036]}}\n")
     result = CliRunner().invoke(app, ["run", "--runs-root", str(tmp_path / "runs"),
                                       "--benchmark", str(bench), "--pair", "flat-flat",
-                                      "--robustness-samples", "2"])
+                                      "--pair", "I-I", "--robustness-samples", "2"])
     assert result.exit_code == 1, result.output
     (run,) = (tmp_path / "runs").glob("run-*")
     # the bug's traceback is in the run's log (the console shows it too:
@@ -192,10 +192,12 @@ def test_a_bug_inside_a_plan_is_an_internal_error_not_bad_input(prefect_api, mon
     logged = _error_logs(run)
     assert any("internal error planning 'bugged'" in m and "Traceback" in m
                and "ZeroDivisionError: an injected bug" in m for m in logged), logged
-    plans = store.read_table(run, "plans").to_pandas().set_index("object")
-    assert plans.loc["bugged", "status"] == "error"
-    assert plans.loc["bugged", "message"].startswith("internal error (a bug")
-    assert plans.loc["fine", "status"] in ("ok", "infeasible")
+    plans = store.read_table(run, "plans").to_pandas().set_index(["object", "pair"])
+    assert plans.loc[("bugged", "flat-flat"), "status"] == "error"
+    assert plans.loc[("bugged", "flat-flat"), "message"].startswith("internal error (a bug")
+    # the bugged object's other pair and the other object are planned
+    assert plans.loc[("bugged", "I-I"), "status"] in ("ok", "infeasible")
+    assert set(plans.loc["fine", "status"]) <= {"ok", "infeasible"}
     assert "internal errors: see the log" in result.output
 
 

@@ -116,8 +116,9 @@ def test_cached_rerun_reuses_every_finished_plan(pipeline_run: PipelineRun):
     for name in ("contact_areas", "differences", "elbow", "primitives", "fingertips"):
         assert store.read_table(first, name).equals(store.read_table(second, name)), name
     (evaluated,) = flow_runs("pipeline", second)[:1]
+    # one task per object: the two good ones from the cache, the broken one tried again
     states = task_states(evaluated.id, "plan-")
-    assert states.count("Cached") == 14 and states.count("Failed") == 7
+    assert sorted(states) == ["Cached", "Cached", "Failed"], states
 
 
 def test_failed_object_fails_its_own_plans_and_the_flow_says_so(pipeline_run: PipelineRun):
@@ -174,9 +175,11 @@ def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
     run = designed_run(pipeline_run, tmp_path)
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
+    # one worker: the objects one after the other, so the kill falls between them
     cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
-           "--pair", "II-III", "--pair", "III-III", "--seed", "11", *FLOW_EVALUATE_ARGS]
-    jobs = 2 * 4  # two objects × (I-II, II-III, III-III, flat-flat)
+           "--pair", "II-III", "--pair", "III-III", "--seed", "11", "--workers", "1",
+           *FLOW_EVALUATE_ARGS]
+    objects, jobs = 2, 2 * 4  # two objects × (I-II, II-III, III-III, flat-flat)
     log = open(tmp_path / "first.log", "w")
     first = subprocess.Popen(cmd, env=prefect_api, stdout=log, stderr=subprocess.STDOUT,
                              start_new_session=True, cwd=ROOT)
@@ -201,10 +204,10 @@ def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
     assert set(plans.status) <= {"ok", "infeasible"}
     (resumed,) = flow_runs("evaluate", run)[:1]
     states = task_states(resumed.id, "plan-")
-    assert len(states) == jobs
-    # every plan finished before the kill is reused; only the missing ones are planned
-    assert states.count("Cached") >= done_at_kill
-    assert states.count("Completed") == jobs - states.count("Cached") > 0
+    assert len(states) == objects
+    # every object finished before the kill is reused; only the missing ones are planned
+    assert states.count("Cached") >= done_at_kill // (jobs // objects)
+    assert states.count("Completed") == objects - states.count("Cached") > 0
 
 
 # --- scale out: a real Dask scheduler and two workers -----------------------------------------
@@ -257,7 +260,7 @@ def test_evaluate_on_a_dask_cluster(pipeline_run: PipelineRun, dask_cluster: Any
     assert (plans.status == "ok").all() and set(plans.run_id) == {run.name}
     # the plans ran on the cluster's two workers, not in the command's process
     executed = client.run(lambda dask_worker: dask_worker.state.executed_count)
-    assert len(executed) == 2 and sum(executed.values()) >= 6, executed
+    assert len(executed) == 2 and sum(executed.values()) >= 2, executed  # a task per object
 
 
 # --- scheduled runs: deployments served against a real Prefect server ------------------------
@@ -386,17 +389,29 @@ def test_runner_and_run_root_errors(prefect_api: dict[str, str], tmp_path: Path)
 
 
 def test_plan_task_is_the_stage(pipeline_run: PipelineRun):
-    from tasks.evaluate import plan_grasp
+    """The object's task plans each pair as one plan alone does (the mesh built once for all
+    of them changes nothing), and a pair it cannot plan is that pair's outcome."""
+    from tasks.evaluate import plan_object
     from tipforge.catalog import load_catalog
 
     obj = load_catalog(pipeline_run.benchmark).objects[1]
     params = evaluation.evaluate_params(iterations=5, robustness_samples=2)
     tips = pipeline_run.run_dir / "fingertips.parquet"
-    via_task = plan_grasp.fn(tips, obj, ("I", "II"), params, run_id="x")
-    direct = evaluation.plan_tables(tips, obj, ("I", "II"), params, run_id="x")
-    for name in store.PLAN_TABLES:
-        timing = ["seconds"] if name == "plans" else []  # wall time differs between calls
-        assert via_task[name].drop_columns(timing).equals(direct[name].drop_columns(timing))
+    pairs = [("I", "II"), ("flat", "flat")]
+    via_task = plan_object.fn(tips, obj, pairs, params, run_id="x")
+    assert [o.pair for o in via_task] == pairs
+    for outcome in via_task:
+        direct = evaluation.plan_tables(tips, obj, outcome.pair, params, run_id="x")
+        for name in store.PLAN_TABLES:
+            timing = ["seconds"] if name == "plans" else []  # wall time differs between calls
+            assert outcome.tables is not None
+            assert outcome.tables[name].drop_columns(timing).equals(
+                direct[name].drop_columns(timing))
+    state = plan_object.fn(tips, obj, [("I", "IX"), ("flat", "flat")], params, run_id="x")
+    assert state.is_failed() and "fingertip 'IX' is not in the run's designs" in state.message
+    bad, good = state.data if isinstance(state.data, list) else state.result(
+        raise_on_failure=False)
+    assert bad.tables is None and not bad.internal and good.tables is not None
 
 
 # --- the default: Prefect's ephemeral API, as `make run` uses it -----------------------------

@@ -5,8 +5,10 @@ model; each step a function from stored tables to tables, so a Prefect task is o
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from traceback import format_exc
 from typing import Any
 
 import numpy as np
@@ -89,23 +91,81 @@ PLAN_TABLES = ("plans", "plan_points", "stability", "robustness")
 
 def plan_tables(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str],
                 params: EvaluateParams, run_id: str = "") -> dict[str, pa.Table]:
-    """Plan one (object, fingertip pair) (Algorithm 2) and score the grasp (pull test and
-    robustness) → one row of ``plans`` and the object's ``plan_points``, ``stability`` and
-    ``robustness`` rows. ``run_id`` records which run computed the rows. A bad object raises
-    a :class:`TipforgeError` naming it; :func:`failed_plan_tables` records it."""
+    """Plan one (object, fingertip pair) with the run's designs: :func:`plan_pair` on the
+    object's mesh. A bad object raises a :class:`TipforgeError` naming it."""
     designs = store.load_designs(fingertips_path)
+    try:
+        mesh = build_mesh(obj)
+    except TipforgeError as exc:
+        raise type(exc)(f"object {obj.name!r}, pair {pair_name(*pair)}: {exc}") from exc
+    return plan_pair(mesh, _too_large(mesh, params), designs, obj, pair, params, run_id)
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    """One (object, pair)'s plan: its ``tables``, or why it has none: ``reason``, bad input (a
+    "failed" row), or with ``internal`` a bug (an "error" row) whose ``traceback`` goes to the
+    log."""
+
+    pair: tuple[str, str]
+    tables: dict[str, pa.Table] | None = None
+    reason: str = ""
+    internal: bool = False
+    traceback: str = ""
+
+
+def object_plans(designs: Mapping[str, Design], obj: CatalogObject,
+                 pairs: Sequence[tuple[str, str]], params: EvaluateParams, run_id: str = ""
+                 ) -> list[PlanOutcome]:
+    """Every pair's plan on one object (:func:`plan_pair`), its mesh built and its width bound
+    taken once for all of them; one pair's error is that pair's outcome, the others are
+    planned (an object that cannot be built fails every pair with the reason)."""
+    try:
+        mesh = build_mesh(obj)
+        too_large = _too_large(mesh, params)
+    except TipforgeError as exc:
+        return [PlanOutcome(pair, reason=f"object {obj.name!r}, pair {pair_name(*pair)}: {exc}")
+                for pair in pairs]
+    outcomes = []
+    for pair in pairs:
+        try:
+            outcomes.append(PlanOutcome(pair, plan_pair(mesh, too_large, designs, obj, pair,
+                                                        params, run_id)))
+        except TipforgeError as exc:
+            outcomes.append(PlanOutcome(pair, reason=str(exc)))
+        except Exception as exc:  # a bug: that plan's internal error, the others still planned
+            outcomes.append(PlanOutcome(pair, reason=f"{type(exc).__name__}: {exc}",
+                                        internal=True, traceback=format_exc()))
+    return outcomes
+
+
+def outcome_tables(obj: CatalogObject, outcome: PlanOutcome, params: EvaluateParams,
+                   run_id: str = "") -> dict[str, pa.Table]:
+    """The tables of a plan's outcome: its own, or the record of why it has none."""
+    if outcome.tables is not None:
+        return outcome.tables
+    return failed_plan_tables(obj, outcome.pair, params, outcome.reason, run_id,
+                              internal=outcome.internal)
+
+
+def plan_pair(mesh: Any, too_large: str, designs: Mapping[str, Design], obj: CatalogObject,
+              pair: tuple[str, str], params: EvaluateParams, run_id: str = ""
+              ) -> dict[str, pa.Table]:
+    """Plan one (object, fingertip pair) on the object's ``mesh`` (Algorithm 2) and score the
+    grasp (pull test and robustness) → one row of ``plans`` and the object's ``plan_points``,
+    ``stability`` and ``robustness`` rows; ``too_large`` says why the gripper cannot hold it at
+    all ("" when it may). ``run_id`` records which run computed the rows. A bad object raises
+    a :class:`TipforgeError` naming it; :func:`failed_plan_tables` records it."""
     name = pair_name(*pair)
     for tip in pair:
         if tip not in designs:
             raise TipforgeError(f"fingertip {tip!r} is not in the run's designs "
                                 f"({', '.join(designs)})")
     seed = plan_seed(obj, params)
+    if too_large:
+        return _unplanned_tables(obj, pair, params, "too large", too_large, run_id)
+    tips = (designs[pair[0]], designs[pair[1]])
     try:
-        mesh = build_mesh(obj)
-        too_large = _too_large(mesh, params)
-        if too_large:
-            return _unplanned_tables(obj, pair, params, "too large", too_large, run_id)
-        tips = (designs[pair[0]], designs[pair[1]])
         # the planner returns only grasps the stability model holds at rest (one notion of a
         # holdable grasp), asked of the few it is about to return
         result = plan(mesh, *tips, params.planner, rng=seed,
@@ -116,8 +176,7 @@ def plan_tables(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str]
     stab: list[dict[str, Any]] = []
     rob: list[dict[str, Any]] = []
     if result.feasible:
-        stab, rob = score_grasp(mesh, result, designs[pair[0]], designs[pair[1]], obj.name, name,
-                                params, seed)
+        stab, rob = score_grasp(mesh, result, *tips, obj.name, name, params, seed)
     return {"plans": store.rows_table("plans", [row]),
             "plan_points": store.rows_table("plan_points",
                                             store.plan_points_rows(obj.name, name, result)),
@@ -268,6 +327,15 @@ def check_pairs(params: EvaluateParams, fingertips: list[str] | None) -> Evaluat
                                       f"{show(tip)} (the fingertips are "
                                       f"{', '.join(fingertips)})")
     return params
+
+
+def object_jobs(jobs: Sequence[tuple[CatalogObject, tuple[str, str]]]
+                ) -> list[tuple[CatalogObject, list[tuple[str, str]]]]:
+    """The (object, pair) jobs grouped by object, in their order: one task per object."""
+    grouped: dict[str, tuple[CatalogObject, list[tuple[str, str]]]] = {}
+    for obj, pair in jobs:
+        grouped.setdefault(obj.name, (obj, []))[1].append(pair)
+    return list(grouped.values())
 
 
 def evaluation_jobs(benchmark: Catalog, fingertips_path: Path, params: EvaluateParams
