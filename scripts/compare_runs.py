@@ -25,7 +25,10 @@ KEYS = {"contact_areas": ["area_id"], "differences": ["i", "j"], "elbow": ["k"],
         "primitives": ["area_id"], "fingertips": ["fingertip"],
         "design_residuals": ["area_id", "fingertip", "surface"], "plans": ["object", "pair"],
         "plan_points": ["object", "pair", "level"], "stability": ["object", "pair", "direction"],
-        "robustness": ["object", "pair"]}
+        "robustness": ["object", "pair"], "physics_check": ["object", "pair", "direction"],
+        "coverage": ["object", "pair"], "recommendation": ["question", "mounts", "prints",
+                                                           "method"],
+        "sweep": ["k", "prints"]}
 
 
 def _frame(run: Path, name: str) -> pd.DataFrame | None:

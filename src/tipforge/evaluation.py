@@ -101,7 +101,7 @@ def plan_tables(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str]
     return plan_pair(mesh, _too_large(mesh, params), designs, obj, pair, params, run_id)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class PlanOutcome:
     """One (object, pair)'s plan: its ``tables``, or why it has none: ``reason``, bad input (a
     "failed" row), or with ``internal`` a bug (an "error" row) whose ``traceback`` goes to the
@@ -112,6 +112,10 @@ class PlanOutcome:
     reason: str = ""
     internal: bool = False
     traceback: str = ""
+
+    def __repr__(self) -> str:  # short: Prefect logs a failed task's data with its state
+        made = "made" if self.tables is not None else "error" if self.internal else "failed"
+        return f"<plan {pair_name(*self.pair)}: {made}>"
 
 
 def object_plans(designs: Mapping[str, Design], obj: CatalogObject,

@@ -20,8 +20,8 @@ The file has the shape of :meth:`RunConfig.as_mapping`; every key is optional (t
     evaluate:
       planner: realistic                    # or paper (Algorithm 2 to the letter)
       gripper: null                         # a gripper file; null: the catalog's, else Baxter's
-      iterations: 12
-      robustness_samples: 64
+      iterations: 9
+      robustness_samples: 24
       pairs: null                           # e.g. [I-II, flat-flat]; null: every pair
       seed: null                            # null: the run's seed
       density: null                         # null: the run's density

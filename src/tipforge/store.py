@@ -30,6 +30,7 @@ import pyarrow.parquet as pq
 
 from tipforge.atomic import write_atomic
 from tipforge.checks import FloatArray
+from tipforge.contact import rms_mm
 from tipforge.errors import StoreError
 
 VEC3 = pa.list_(pa.float64(), 3)
@@ -618,7 +619,7 @@ def plan_row(obj: str, pair: str, tip_a: str, tip_b: str, plan: Any, seed: int,
     for k in ("cost", "gamma_a", "gamma_b", "alpha", "beta", "t", "objective", "com_distance",
               "opening", "opening_margin", "clearance"):
         row[k] = None if best is None else num(getattr(best, k))
-    row["rms_mm"] = None if best is None else float(np.sqrt(best.cost / 2) * 1e3)
+    row["rms_mm"] = None if best is None else rms_mm(best.cost, fingers=2)
     for k in ("c1", "c2", "n1", "n2", "pointing", "centre"):
         row[k] = None if best is None else vec(getattr(best, k))
     row["swapped"] = None if best is None else bool(best.swapped)
