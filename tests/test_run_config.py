@@ -25,7 +25,7 @@ from tipforge.run_config import (
 )
 
 sys.path.insert(0, str(ROOT / "scripts"))
-from compare_runs import compare  # noqa: E402
+from compare_runs import compare
 
 
 def test_defaults_are_the_stages_defaults_and_the_mapping_round_trips():
