@@ -115,8 +115,12 @@ def config_check(
         from tipforge.evaluation import possible_fingertips
         from tipforge.run_config import load_run_config
 
-        config = checked_design(load_run_config(path))
-        config = checked_evaluation(config, possible_fingertips(
-            load_catalog(str(config.training)), config.design.k))
+        config = load_run_config(path)
+        try:
+            config = checked_design(config)
+            config = checked_evaluation(config, possible_fingertips(
+                load_catalog(str(config.training)), config.design.k, config.design.k_max))
+        except TipforgeError as exc:  # its catalogs and gripper against it: say whose
+            raise TipforgeError(f"{path}: {exc}") from None
         typer.echo(yaml.safe_dump(config.as_mapping(), sort_keys=False).rstrip())
         typer.echo(f"{path}: ok")

@@ -71,7 +71,8 @@ def given_options(ctx: typer.Context, keys: Mapping[str, str]) -> dict[str, Any]
         if name in ctx.params and source is not None and source.name not in (
                 "DEFAULT", "DEFAULT_MAP"):
             value = ctx.params[name]
-            given[key] = str(value) if isinstance(value, Path) else value
+            # a path as the user meant it: recorded whole, it means the same file anywhere
+            given[key] = str(value.absolute()) if isinstance(value, Path) else value
     return given
 
 

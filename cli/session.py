@@ -78,8 +78,8 @@ def progress_bars() -> Iterator[Callable[[str, int, int, str], None]]:
 
 def stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
     """Ctrl-C while a flow runs: record the run interrupted, say so in one line and exit at
-    once (130). Plans still running are abandoned, not waited for; every finished one is
-    already in its part file (atomic writes), the API server stops with this process
+    once (130). Objects still being planned are abandoned, not waited for; every finished one's
+    plans are already in their part files (atomic writes), the API server stops with this process
     (flows.guard), and running the command again resumes from the cache. (SIGTERM stays
     Prefect's: its flow engine handles it while a flow runs.)"""
     name = signal.Signals(signum).name

@@ -125,7 +125,7 @@ def run(
             check_physics()
         cfg = checked_design(cfg)
         cfg = checked_evaluation(cfg, possible_fingertips(load_catalog(str(cfg.training)),
-                                                          cfg.design.k))
+                                                          cfg.design.k, cfg.design.k_max))
         from flows.pipeline import pipeline
 
         run_dir = reserve(runs_root)

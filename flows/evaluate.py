@@ -23,7 +23,7 @@ from tipforge import evaluation, plan_parts
 from tipforge.coverage import LoadRule
 from tipforge.defaults import DEFAULT_MOUNTS
 from tipforge.errors import TipforgeError
-from tipforge.run_config import RunConfig, run_config
+from tipforge.run_config import RunConfig, merged, run_config
 
 
 def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
@@ -62,8 +62,7 @@ def run_evaluate(run: Path, config: RunConfig) -> State[dict[str, Any]]:
     persist.name_unnamed_rows.submit(run).result()  # before this evaluation is recorded
     persist.begin_stage.submit(run, "evaluate", params.as_dict(),
                                {"benchmark": path, "gripper": gripper}, params.seed,
-                               config=config.resolved(benchmark=path, gripper=gripper
-                                                      ).as_mapping()).result()
+                               config=config.resolved(benchmark=path).as_mapping()).result()
     summary, seconds = recorded_steps(run, "evaluate", evaluate_steps, run, path, params)
     status = "failed" if summary["failed"] else "completed"
     persist.end_stage.submit(run, "evaluate", status, summary["failure"],
@@ -80,12 +79,15 @@ def run_evaluate(run: Path, config: RunConfig) -> State[dict[str, Any]]:
 
 
 @flow(name="evaluate", log_prints=True)
-def evaluate(run_dir: str, config: dict[str, Any] | None = None) -> State[dict[str, Any]]:
+def evaluate(run_dir: str, config: dict[str, Any] | None = None,
+             overrides: dict[str, Any] | None = None) -> State[dict[str, Any]]:
     """Plan and score every (object, pair) of the benchmark with the fingertips of
     ``run_dir`` as ``config`` says (a run configuration, the shape of a ``--config`` file:
     :mod:`tipforge.run_config`; its benchmark catalog, default shipped, and its evaluate
-    settings), record the evaluation and rebuild the report."""
+    settings) with ``overrides`` over it (any part of that shape: one run's changes to a
+    deployment's configuration), record the evaluation and rebuild the report."""
     run = Path(run_dir)
-    state = run_evaluate(run, run_config(config, "the evaluate flow's config"))
+    state = run_evaluate(run, run_config(merged(config, overrides),
+                                         "the evaluate flow's config"))
     report(run)
     return state

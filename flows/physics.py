@@ -44,7 +44,8 @@ def run_physics(run: Path, pairs: list[str] | None, optional: bool = True) -> di
     chosen = sorted({p for _, ps in jobs for p in ps})
     persist.begin_stage.submit(run, "physics", {"pairs": chosen,
                                                 "physics": PhysicsParams().as_dict()},
-                               {"benchmark": benchmark}, None, optional=optional).result()
+                               {"benchmark": benchmark}, None, optional=optional,
+                               config={"physics": True}).result()
     # an optional check: it records its own stage, not the run's outcome
     (figures, failures), seconds = recorded_steps(run, "physics", physics_steps, run, jobs,
                                                   restore=True)

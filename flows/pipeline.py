@@ -14,19 +14,20 @@ from flows.evaluate import run_evaluate
 from flows.physics import run_physics
 from flows.stage import report
 from tasks import persist
-from tipforge.run_config import RunConfig, run_config
+from tipforge.run_config import RunConfig, merged, run_config
 
 
 @flow(name="pipeline", log_prints=True)
-def pipeline(config: dict[str, Any] | None = None, runs_root: str = "runs",
-             run_dir: str | None = None) -> State[dict[str, Any]]:
+def pipeline(config: dict[str, Any] | None = None, overrides: dict[str, Any] | None = None,
+             runs_root: str = "runs", run_dir: str | None = None) -> State[dict[str, Any]]:
     """Design fingertips on the training catalog, evaluate them against the flat pair on the
     benchmark catalog, with ``physics`` check the pull test in MuJoCo (the flat pair and the
     designed pair of lowest median residual), and build the report, all as ``config`` says (a
     run configuration, the shape of a ``--config`` file: :mod:`tipforge.run_config`; None:
-    every default, the shipped catalogs), in a new directory under ``runs_root`` (a path or a
-    ``file://`` URL) or in ``run_dir``."""
-    cfg = run_config(config, "the pipeline flow's config")
+    every default, the shipped catalogs) with ``overrides`` over it (any part of that shape:
+    one run's changes to a deployment's configuration), in a new directory under ``runs_root``
+    (a path or a ``file://`` URL) or in ``run_dir``."""
+    cfg = run_config(merged(config, overrides), "the pipeline flow's config")
     run = Path(run_dir) if run_dir else persist.reserve_run.submit(runs_root).result()
     return pipeline_steps(run, cfg)
 

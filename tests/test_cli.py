@@ -108,7 +108,11 @@ def test_core_and_cli_import_without_prefect():
     import subprocess
     import sys
 
-    code = ("import sys, tipforge, cli, tipforge.designing, tipforge.evaluation, "
-            "tipforge.store, tipforge.runs, tipforge.run_config; "
+    code = ("import sys, cli; "
+            # the command line answers --help and bad options at once: no numerical core
+            "heavy = {'trimesh', 'scipy', 'open3d', 'pandas'} & set(sys.modules); "
+            "assert not heavy, heavy; "
+            "import tipforge, tipforge.designing, tipforge.evaluation, tipforge.store, "
+            "tipforge.runs, tipforge.run_config; "
             "assert not [m for m in sys.modules if m.startswith('prefect')], 'prefect loaded'")
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -296,8 +296,7 @@ def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, st
             assert [s.schedule.cron for s in deployment.schedules] == ["0 3 * * *"]
             started = subprocess.run(
                 [str(Path(sys.executable).parent / "prefect"), "deployment", "run",
-                 "pipeline/tipforge", "--params", json.dumps({"config": {
-                     "benchmark": str(bench),
+                 "pipeline/tipforge", "--params", json.dumps({"overrides": {
                      "evaluate": {"pairs": ["I-II"], "robustness_samples": 4}}})],
                 env=prefect_api, capture_output=True, text=True, timeout=120)
             assert started.returncode == 0, started.stdout + started.stderr

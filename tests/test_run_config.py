@@ -4,7 +4,6 @@ again from its record is the same run."""
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -14,12 +13,14 @@ from typer.testing import CliRunner
 
 from cli import app
 from tests.conftest import FLOW_EVALUATE_ARGS, ROOT, PipelineRun
+from tests.test_flows import flow_runs, task_states
 from tipforge import runs
 from tipforge.defaults import BASIN_HOPS, PIPELINE_PLANNER_ITERATIONS, SAMPLING_DENSITY
 from tipforge.run_config import (
     RunConfig,
     RunConfigError,
     load_run_config,
+    merged,
     run_config,
     with_options,
 )
@@ -44,19 +45,31 @@ def test_defaults_are_the_stages_defaults_and_the_mapping_round_trips():
     assert changed.evaluate_params(None).planner.density == 2e6  # one density, every stage
     assert changed.evaluate_seed == 5 and changed.design_params().seed == config.seed
     assert changed.evaluate_params(None).pairs == (("I", "II"),)
+    # the run's seed and density given anew mean the whole run, a recorded evaluation's too
+    recorded = run_config(config.resolved().as_mapping())
+    assert recorded.evaluate.seed == config.seed
+    again = with_options(recorded, {"seed": 5, "density": 2e6})
+    assert again.evaluate_seed == 5 and again.evaluate_density == 2e6
+    # a deployment's served configuration with one run's changes, section by section
+    served = {"benchmark": "/b.yaml", "evaluate": {"planner": "paper", "iterations": 5}}
+    one = run_config(merged(served, {"evaluate": {"pairs": ["I-II"]}}))
+    assert one.benchmark == "/b.yaml" and one.evaluate.planner == "paper"
+    assert one.evaluate.iterations == 5 and one.evaluate.pairs == ("I-II",)
 
 
 def test_a_file_resolves_its_paths_against_its_folder(tmp_path: Path):
     (tmp_path / "sub").mkdir()
     path = tmp_path / "sub" / "run.yaml"
     path.write_text("training: ../train.yaml\nbenchmark: /abs/bench.yaml\nseed: 7\n"
-                    "design: {k: 2, tip: {width: 0.03}}\n"
+                    "density: 1.5e6\ndesign: {k: 2, tip: {width: 0.03}}\n"
                     "evaluate: {planner: paper, pairs: [I-I, flat-flat]}\nphysics: true\n")
     config = load_run_config(path)
     assert config.training == str(tmp_path / "train.yaml")
     assert config.benchmark == "/abs/bench.yaml"
     assert config.seed == 7 and config.design.k == 2 and config.physics
-    assert config.design.tip.width == 0.03 and config.design.tip.length == 0.020
+    assert config.design.tip == (0.03, 0.020, 0.025)
+    assert config.design_params().tip.width == 0.03
+    assert config.density == 1.5e6  # written as everyone writes it (YAML 1.1 reads a string)
     assert config.evaluate_params(None).planner.mode == "paper"
     assert config.evaluate.pairs == ("I-I", "flat-flat")
 
@@ -80,6 +93,8 @@ def test_a_file_resolves_its_paths_against_its_folder(tmp_path: Path):
     ("evaluate: {planner: paper, gripper: g.yaml}\n", "evaluate.gripper: the paper's planner"),
     ("physics: yes please\n", "physics: expected true or false"),
     ("- a list\n", "top level: expected a mapping"),
+    ("design: []\n", "design: expected a mapping, got list"),
+    ("evaluate: 0\n", "evaluate: expected a mapping, got int"),
     ("seed: [1, 2\n", "not valid YAML"),
 ])
 def test_a_bad_file_names_itself_the_key_and_the_value(tmp_path: Path, text: str, says: str):
@@ -96,7 +111,7 @@ def test_the_manifest_keeps_the_whole_configuration_however_the_stages_were_star
     after_design = runs.recorded_config(None, "design", design.as_mapping())
     after_evaluate = runs.recorded_config(after_design, "evaluate",
                                           other.resolved(benchmark="/b.yaml").as_mapping())
-    whole = run_config(runs.recorded_config(after_evaluate, "physics", {}))
+    whole = run_config(runs.recorded_config(after_evaluate, "physics", {"physics": True}))
     # the design as it was made, the evaluation as it was made: each stage's own seed
     assert whole.training == "/t.yaml" and whole.design.k == 2
     assert whole.design_params().seed == 3 and whole.evaluate_seed == 9
@@ -105,6 +120,8 @@ def test_the_manifest_keeps_the_whole_configuration_however_the_stages_were_star
     # a new design starts the record again
     assert runs.recorded_config(after_evaluate, "design", design.as_mapping())["benchmark"] \
         is None
+    # a run whose design recorded nothing (an earlier tipforge): no record is made up
+    assert runs.recorded_config(None, "evaluate", other.as_mapping()) is None
 
 
 def test_config_check_prints_the_whole_configuration_or_one_line(tmp_path: Path):
@@ -119,8 +136,9 @@ def test_config_check_prints_the_whole_configuration_or_one_line(tmp_path: Path)
     bad.write_text("evaluate: {pairs: [I-V]}\ndesign: {k: 2}\n")
     result = CliRunner().invoke(app, ["config", "check", str(bad)])
     assert result.exit_code == 2
-    assert result.output.strip() == ("tipforge: error: evaluate: pair 'I-V': no fingertip 'V' "
-                                     "(the fingertips are I, II, flat)"), result.output
+    assert result.output.strip() == (f"tipforge: error: {bad}: evaluate: pair 'I-V': no "
+                                     f"fingertip 'V' (the fingertips are I, II, flat)"), \
+        result.output
 
 
 def test_run_refuses_a_bad_config_before_any_run_exists(prefect_api, tmp_path: Path):
@@ -128,7 +146,8 @@ def test_run_refuses_a_bad_config_before_any_run_exists(prefect_api, tmp_path: P
     bad = tmp_path / "run.yaml"
     bad.write_text("design: {hops: -2}\n")
     for args, says in ((["--config", str(bad)], f"{bad}: design: expected hops"),
-                       (["--config", str(tmp_path / "none.yaml")], "--config: no such file"),
+                       (["--config", str(tmp_path / "none.yaml")],
+                        "no such run configuration file"),
                        # an option given on the command line wins over the file, checked too
                        (["--config", str(bad), "--hops", "-3"], "--hops: design: expected "
                                                                "hops to be a count ≥ 0, got -3")):
@@ -148,7 +167,6 @@ def test_the_recorded_configuration_makes_the_same_run_again(pipeline_run: Pipel
     ``evaluate`` (the pipeline is exactly those two stages of one configuration) and through
     ``run``: every table identical to the pipeline's (the plans from Prefect's cache: the same
     configuration gives the same cache keys)."""
-    env = {**os.environ}
     shown = CliRunner().invoke(app, ["config", "show", str(pipeline_run.run_dir)])
     assert shown.exit_code == 0, shown.output
     recorded = yaml.safe_load(shown.output)
@@ -157,13 +175,16 @@ def test_the_recorded_configuration_makes_the_same_run_again(pipeline_run: Pipel
     config = tmp_path / "run.yaml"
     config.write_text(shown.output)
     root = tmp_path / "again"
-    result = CliRunner(env=env).invoke(app, ["design", "--config", str(config), "--runs-root",
+    result = CliRunner().invoke(app, ["design", "--config", str(config), "--runs-root",
                                              str(root)])
     assert result.exit_code == 0, result.output
     (staged,) = list(root.glob("run-*"))
     result = CliRunner().invoke(app, ["evaluate", str(staged), "--config", str(config)])
     # the session's benchmark has a broken object: the evaluation ends with failed plans
     assert result.exit_code == pipeline_run.exit_code, result.output
+    # the same configuration, the same cache keys: the good objects' plans from the cache
+    (evaluated,) = flow_runs("evaluate", staged)[:1]
+    assert sorted(task_states(evaluated.id, "plan-")) == ["Cached", "Cached", "Failed"]
     result = CliRunner().invoke(app, ["run", "--config", str(config), "--runs-root",
                                       str(tmp_path / "whole")])
     assert result.exit_code == pipeline_run.exit_code, result.output

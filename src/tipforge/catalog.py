@@ -30,6 +30,7 @@ Paths resolve relative to the catalog file and may not escape its folder (or ``r
 from __future__ import annotations
 
 import hashlib
+import re
 import reprlib
 import unicodedata
 from dataclasses import dataclass, field
@@ -76,6 +77,14 @@ class _StrictLoader(yaml.SafeLoader):
                     f"{seen[key].line + 1})", key_node.start_mark)
             seen[key] = key_node.start_mark
         return super().construct_mapping(node, deep=deep)
+
+
+# Numbers as YAML 1.2 writes them: PyYAML follows YAML 1.1, where 1e6 and 1.0e6 (no dot or no
+# exponent sign) are strings, so a density written the way everyone writes it would be refused.
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
 
 
 def safe_yaml(path: str | Path) -> Any:

@@ -311,11 +311,11 @@ def inputs(benchmark: str | None, planner: str, gripper: str | None) -> tuple[st
     return path, gripper
 
 
-def possible_fingertips(training: Catalog, k: int | None) -> list[str]:
+def possible_fingertips(training: Catalog, k: int | None, k_max: int = K_MAX) -> list[str]:
     """The fingertips a design of ``training`` can have before it has run: one per primitive
-    for any K the elbow may choose (or the fixed ``k``), and the flat one."""
+    for any K up to ``k_max`` the elbow may choose (or the fixed ``k``), and the flat one."""
     n = sum(len(g.contacts) for o in training.objects for g in o.grasps)
-    count = min(k, n) if k is not None else min(K_MAX, n)
+    count = min(k, n) if k is not None else min(k_max, n)
     return [store.fingertip_name(i) for i in range(count)] + ["flat"]
 
 

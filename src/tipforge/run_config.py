@@ -36,11 +36,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from tipforge import designing, evaluation
 from tipforge.catalog import safe_yaml, show
-from tipforge.contact import TipShape
 from tipforge.defaults import (
     BASIN_HOPS,
     DEFAULT_SEED,
@@ -48,8 +46,15 @@ from tipforge.defaults import (
     PIPELINE_PLANNER_ITERATIONS,
     PIPELINE_ROBUSTNESS_SAMPLES,
     SAMPLING_DENSITY,
+    TIP_DEPTH,
+    TIP_LENGTH,
+    TIP_WIDTH,
 )
 from tipforge.errors import TipforgeError
+
+if TYPE_CHECKING:  # the stages load the numerical core: `import cli` stays light without it
+    from tipforge.designing import DesignParams
+    from tipforge.evaluation import EvaluateParams
 
 
 class RunConfigError(TipforgeError):
@@ -64,7 +69,8 @@ class DesignConfig:
     k_max: int = K_MAX
     clustering: str = "exact"
     hops: int = BASIN_HOPS
-    tip: TipShape = field(default_factory=TipShape)
+    #: The pad box (width, length, depth), m: :class:`tipforge.contact.TipShape`'s.
+    tip: tuple[float, float, float] = (TIP_WIDTH, TIP_LENGTH, TIP_DEPTH)
 
 
 @dataclass(frozen=True)
@@ -100,19 +106,23 @@ class RunConfig:
     def evaluate_density(self) -> float:
         return self.density if self.evaluate.density is None else self.evaluate.density
 
-    def design_params(self) -> designing.DesignParams:
+    def design_params(self) -> DesignParams:
         """The design stage's parameters."""
-        d = self.design
-        return designing.DesignParams(tip=d.tip, density=self.density, seed=self.seed,
-                                      k_max=d.k_max, clustering=d.clustering, k=d.k,
-                                      hops=d.hops)
+        from tipforge.contact import TipShape
+        from tipforge.designing import DesignParams
 
-    def evaluate_params(self, gripper: str | None) -> evaluation.EvaluateParams:
+        d = self.design
+        return DesignParams(tip=TipShape(*d.tip), density=self.density, seed=self.seed,
+                            k_max=d.k_max, clustering=d.clustering, k=d.k, hops=d.hops)
+
+    def evaluate_params(self, gripper: str | None) -> EvaluateParams:
         """The evaluate stage's :class:`tipforge.evaluation.EvaluateParams` with ``gripper``, the
         gripper file the evaluation reads (:func:`tipforge.evaluation.inputs` resolves it: this
         config's, else the catalog's; ``None``, Baxter's)."""
+        from tipforge.evaluation import evaluate_params
+
         e = self.evaluate
-        return evaluation.evaluate_params(
+        return evaluate_params(
             seed=self.evaluate_seed, iterations=e.iterations,
             robustness_samples=e.robustness_samples,
             pairs=None if e.pairs is None else list(e.pairs), planner=e.planner,
@@ -138,9 +148,7 @@ class RunConfig:
         return {"training": self.training, "benchmark": self.benchmark, "seed": self.seed,
                 "density": self.density,
                 "design": {"k": d.k, "k_max": d.k_max, "clustering": d.clustering,
-                           "hops": d.hops, "tip": {"width": d.tip.width,
-                                                   "length": d.tip.length,
-                                                   "depth": d.tip.depth}},
+                           "hops": d.hops, "tip": dict(zip(_TIP_KEYS, d.tip, strict=True))},
                 "evaluate": {"planner": e.planner, "gripper": e.gripper,
                              "iterations": e.iterations,
                              "robustness_samples": e.robustness_samples,
@@ -154,7 +162,8 @@ class RunConfig:
 _TOP = {"training", "benchmark", "seed", "density", "design", "evaluate", "physics"}
 _DESIGN = {f.name for f in fields(DesignConfig)}
 _EVALUATE = {f.name for f in fields(EvaluateConfig)}
-_TIP = {f.name for f in fields(TipShape)}
+_TIP_KEYS = ("width", "length", "depth")
+_TIP = set(_TIP_KEYS)
 
 
 def run_config(mapping: Mapping[str, Any] | None, source: str = "run configuration",
@@ -162,10 +171,10 @@ def run_config(mapping: Mapping[str, Any] | None, source: str = "run configurati
     """A checked :class:`RunConfig` from ``mapping`` (the file's shape; ``None``: every
     default). ``source`` names it in errors (a file, "--config", a deployment); relative paths
     resolve against ``base`` when given. Raises :class:`RunConfigError` naming the key."""
-    m = _mapping(mapping or {}, source, "", _TOP)
-    d = _mapping(m.get("design") or {}, source, "design", _DESIGN)
-    e = _mapping(m.get("evaluate") or {}, source, "evaluate", _EVALUATE)
-    tip = _mapping(d.get("tip") or {}, source, "design.tip", _TIP)
+    m = _mapping({} if mapping is None else mapping, source, "", _TOP)
+    d = _section(m, "design", source, "design", _DESIGN)
+    e = _section(m, "evaluate", source, "evaluate", _EVALUATE)
+    tip = _section(d, "tip", source, "design.tip", _TIP)
     design = DesignConfig(
         k=_count(d.get("k"), source, "design.k", optional=True),
         k_max=_count(d.get("k_max", K_MAX), source, "design.k_max"),
@@ -212,7 +221,7 @@ def load_run_config(path: str | Path) -> RunConfig:
     """The run configuration of a YAML file; its relative paths resolve against its folder."""
     file = Path(path)
     if not file.is_file():
-        raise RunConfigError(f"--config: no such file {str(file)!r}")
+        raise RunConfigError(f"no such run configuration file: {str(file)!r}")
     try:
         raw = safe_yaml(file)
     except TipforgeError as exc:
@@ -221,9 +230,11 @@ def load_run_config(path: str | Path) -> RunConfig:
 
 
 def with_options(config: RunConfig, options: Mapping[str, Any],
-                 source: str = "command line") -> RunConfig:
+                 source: str = "command line", base: Path | None = None) -> RunConfig:
     """``config`` with ``options`` (dotted keys of the file's shape, e.g. ``"design.k"``) set,
-    checked again: the command line's options over a file's values."""
+    checked again: the command line's options over a file's values (their relative paths
+    against ``base``). The run's ``seed`` and ``density`` set anew also set the evaluation's
+    (a recorded configuration writes those out), so an option means the whole run."""
     mapping = config.as_mapping()
     for key, value in options.items():
         *parents, leaf = key.split(".")
@@ -233,7 +244,23 @@ def with_options(config: RunConfig, options: Mapping[str, Any],
         if leaf not in node:
             raise KeyError(f"no run configuration key {key!r}")  # a bug of the caller
         node[leaf] = list(value) if isinstance(value, tuple) else value
-    return run_config(mapping, source)
+        if key in ("seed", "density"):
+            mapping["evaluate"][key] = None
+    return run_config(mapping, source, base=base)
+
+
+def merged(config: Mapping[str, Any] | None, overrides: Mapping[str, Any] | None
+           ) -> dict[str, Any]:
+    """``overrides`` (a mapping of the file's shape, any part of it) over ``config``, section
+    by section: a deployment's served configuration with one run's changes, e.g.
+    ``{"evaluate": {"pairs": ["I-II"]}}``."""
+    out = dict(config or {})
+    for key, value in (overrides or {}).items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merged(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def _fail(source: str, key: str, expected: str, value: Any) -> RunConfigError:
@@ -251,6 +278,13 @@ def _mapping(value: Any, source: str, key: str, allowed: set[str]) -> dict[str, 
         raise RunConfigError(f"{source}: {where}: unknown key {show(unknown[0])} (allowed: "
                              f"{', '.join(sorted(allowed))})")
     return dict(value)
+
+
+def _section(m: dict[str, Any], key: str, source: str, where: str,
+             allowed: set[str]) -> dict[str, Any]:
+    """A sub-mapping (absent or null: every default; anything else must be a mapping)."""
+    value = m.get(key)
+    return {} if value is None else _mapping(value, source, where, allowed)
 
 
 def _count(value: Any, source: str, key: str, optional: bool = False) -> Any:
@@ -295,6 +329,8 @@ def _pairs(value: Any, source: str) -> tuple[str, ...] | None:
     return tuple(_text(p, source, f"evaluate.pairs[{i}]") for i, p in enumerate(value))
 
 
-def _tip(tip: dict[str, Any], source: str) -> TipShape:
-    values = {k: _positive(v, source, f"design.tip.{k}") for k, v in tip.items()}
-    return TipShape(**values)
+def _tip(tip: dict[str, Any], source: str) -> tuple[float, float, float]:
+    defaults = dict(zip(_TIP_KEYS, DesignConfig().tip, strict=True))
+    w, length, h = (_positive(tip.get(k, defaults[k]), source, f"design.tip.{k}")
+                    for k in _TIP_KEYS)
+    return (w, length, h)

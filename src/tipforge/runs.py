@@ -273,21 +273,25 @@ def begin_stage(run_dir: str | Path, stage: str, parameters: Mapping[str, Any],
         "seed": seed if seed is not None else current.get("seed"),
         "versions": package_versions(), "git_revision": git_revision(),
     }
-    if config is not None:
-        manifest["config"] = recorded_config(current.get("config"), stage, config)
+    record = None if config is None else recorded_config(current.get("config"), stage, config)
+    if record is not None:
+        manifest["config"] = record
     manifest.pop("finished", None)
     write_manifest(run, manifest)
     return manifest
 
 
 def recorded_config(previous: Mapping[str, Any] | None, stage: str,
-                    config: Mapping[str, Any]) -> dict[str, Any]:
+                    config: Mapping[str, Any]) -> dict[str, Any] | None:
     """The run's configuration after ``stage`` began with ``config``: the design stage's whole
     (a new design makes what came after it stale), the evaluate stage's benchmark and
     evaluation over the design the run has, the physics stage's check, so the record
-    reproduces the run however its stages were started."""
-    if stage == "design" or not previous:
+    reproduces the run however its stages were started; none (``None``) for a run whose
+    design recorded none (made by an earlier tipforge: its design settings are unknown)."""
+    if stage == "design":
         return dict(config)
+    if not previous:
+        return None
     if stage == "evaluate":
         return {**previous, "benchmark": config.get("benchmark"),
                 "evaluate": config.get("evaluate")}
