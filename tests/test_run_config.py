@@ -93,8 +93,8 @@ def test_a_file_resolves_its_paths_against_its_folder(tmp_path: Path):
     ("evaluate: {planner: paper, gripper: g.yaml}\n", "evaluate.gripper: the paper's planner"),
     ("physics: yes please\n", "physics: expected true or false"),
     ("- a list\n", "top level: expected a mapping"),
-    ("design: []\n", "design: expected a mapping, got list"),
-    ("evaluate: 0\n", "evaluate: expected a mapping, got int"),
+    ("design: []\n", "design: expected a mapping, got []"),
+    ("evaluate: 0\n", "evaluate: expected a mapping, got 0"),
     ("seed: [1, 2\n", "not valid YAML"),
 ])
 def test_a_bad_file_names_itself_the_key_and_the_value(tmp_path: Path, text: str, says: str):
@@ -120,6 +120,9 @@ def test_the_manifest_keeps_the_whole_configuration_however_the_stages_were_star
     # a new design starts the record again
     assert runs.recorded_config(after_evaluate, "design", design.as_mapping())["benchmark"] \
         is None
+    # the evaluation's seed and density written only where they are its own
+    same = runs.recorded_config(None, "design", design.as_mapping())
+    assert same["evaluate"]["seed"] is None and same["evaluate"]["density"] is None
     # a run whose design recorded nothing (an earlier tipforge): no record is made up
     assert runs.recorded_config(None, "evaluate", other.as_mapping()) is None
 

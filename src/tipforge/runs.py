@@ -289,15 +289,23 @@ def recorded_config(previous: Mapping[str, Any] | None, stage: str,
     reproduces the run however its stages were started; none (``None``) for a run whose
     design recorded none (made by an earlier tipforge: its design settings are unknown)."""
     if stage == "design":
-        return dict(config)
-    if not previous:
+        record = dict(config)
+    elif not previous:
         return None
-    if stage == "evaluate":
-        return {**previous, "benchmark": config.get("benchmark"),
-                "evaluate": config.get("evaluate")}
-    if stage == "physics":
-        return {**previous, "physics": True}
-    return dict(previous)
+    elif stage == "evaluate":
+        record = {**previous, "benchmark": config.get("benchmark"),
+                  "evaluate": config.get("evaluate")}
+    elif stage == "physics":
+        record = {**previous, "physics": True}
+    else:
+        record = dict(previous)
+    # the evaluation's own seed and density only where they differ from the run's: a file
+    # made from the record then changes both with one edit of the run's
+    evaluate = dict(record.get("evaluate") or {})
+    for key in ("seed", "density"):
+        if evaluate.get(key) is not None and evaluate[key] == record.get(key):
+            evaluate[key] = None
+    return {**record, "evaluate": evaluate}
 
 
 def end_stage(run_dir: str | Path, stage: str, status: str, message: str = "",
