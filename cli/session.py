@@ -31,10 +31,13 @@ PREFECT_DEFAULTS = {
     "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
     # bad input (a TipforgeError) in one line on the console, bugs with their traceback
     "PREFECT_LOGGING_HANDLERS_CONSOLE_CLASS": "flows.logs.ConsoleHandler",
-    # the task-run recorder writes events in batches every half second instead of one by one
-    # every 5 s, so it keeps up with hundreds of short tasks and settles quickly at exit
+    # the task-run recorder writes events in batches every second instead of one by one every
+    # 5 s, so it keeps up with hundreds of short tasks and settles quickly at exit. A whole
+    # second: the recorder truncates the interval to whole seconds, and 0.5 became a flush loop
+    # that never sleeps (a core's worth of the server's CPU while idle; bench/fanout.py
+    # measured it at 52 % of an evaluation's CPU; test_cli.py guards it)
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "100",
-    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "0.5",
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "1",
 }
 
 

@@ -116,3 +116,13 @@ def test_core_and_cli_import_without_prefect():
             "tipforge.runs, tipforge.run_config; "
             "assert not [m for m in sys.modules if m.startswith('prefect')], 'prefect loaded'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_prefect_intervals_the_command_line_sets_are_whole_seconds():
+    """Prefect's task-run recorder truncates its flush interval to whole seconds: 0.5 made its
+    flush loop sleep 0 s and spin, a core's worth of the API server's CPU while idle."""
+    from cli.session import PREFECT_DEFAULTS
+
+    for key, value in PREFECT_DEFAULTS.items():
+        if key.endswith(("_INTERVAL", "_LOOP_SECONDS")):
+            assert float(value) == int(float(value)) >= 1, (key, value)
