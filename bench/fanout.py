@@ -11,6 +11,8 @@ task per object at this one, in one run, on a dataset.
    uvicorn) and of everything else (the evaluation), summed over the processes.
 3. Their tables compared (scripts/compare_runs.py): the fan-out must not change a value.
 4. With --make-run, `tipforge run` (the whole default pipeline, as `make run`) at both commits.
+PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL in the environment sets the API
+server's flush interval for both (the base commit's default, 0.5 s, spins its flush loop).
 Goal (the architecture step): ≥ 1.3× faster, the API server's CPU under 15 % of the
 evaluation's. Final line: one JSON object with the figures.
 """
@@ -103,7 +105,13 @@ def main() -> None:
             subprocess.run([*new_cmd, "design", "--runs-root", str(tmp / "design")], env=env,
                            cwd=ROOT, check=True, capture_output=True)
             (designed,) = (tmp / "design").glob("run-*")
-            figures: dict[str, object] = {"objects": len(names), "base": args.base}
+            # both commits take the recorder's flush interval from the environment when set
+            # (the base commit's own default, 0.5 s, spins the API server: cli/session.py)
+            flush = os.environ.get("PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL",
+                                   "each commit's default")
+            print(f"task-run recorder flush interval: {flush}", flush=True)
+            figures: dict[str, object] = {"objects": len(names), "base": args.base,
+                                          "flush_interval": flush}
             runs = {}
             for label, cmd, cmd_env, cwd in (("before", old_cmd, old, base),
                                              ("after", new_cmd, env, ROOT)):
