@@ -1,7 +1,7 @@
 """Benchmark: the evaluation's fan-out, one task per (object, pair) at a base commit against one
 task per object at this one, in one run, on a dataset.
 
-    python bench/fanout.py [--base REV] [--make-run] [--objects N]
+    python bench/fanout.py [--base REV] [--make-run] [--objects N] [--planner paper]
 
 1. `tipforge design` on the shipped training catalog (this commit), copied into two runs.
 2. `tipforge evaluate` of each copy on the 16 meshes of ../shared/meshes (bench/shared.py) × all
@@ -87,6 +87,7 @@ def main() -> None:
     parser.add_argument("--base", default=BASE)
     parser.add_argument("--make-run", action="store_true")
     parser.add_argument("--objects", type=int, default=None, help="the first N shared meshes")
+    parser.add_argument("--planner", default="realistic", help="realistic (default) or paper")
     args = parser.parse_args()
     bin_dir = Path(sys.executable).parent
     home = os.environ.get("PREFECT_HOME", str(ROOT / ".prefect"))
@@ -111,7 +112,7 @@ def main() -> None:
                                    "each commit's default")
             print(f"task-run recorder flush interval: {flush}", flush=True)
             figures: dict[str, object] = {"objects": len(names), "base": args.base,
-                                          "flush_interval": flush}
+                                          "flush_interval": flush, "planner": args.planner}
             runs = {}
             for label, cmd, cmd_env, cwd in (("before", old_cmd, old, base),
                                              ("after", new_cmd, env, ROOT)):
@@ -124,7 +125,8 @@ def main() -> None:
                 store_env = {**cmd_env, "PREFECT_LOCAL_STORAGE_PATH": str(tmp / f"r-{label}")}
                 which = args.base if label == "before" else "this commit"
                 figures[label] = measured([*cmd, "evaluate", str(run), "--benchmark",
-                                           str(catalog)], store_env, cwd,
+                                           str(catalog), "--planner", args.planner],
+                                          store_env, cwd,
                                           f"evaluate {label} ({which})")
                 runs[label] = run
             lines = compare(runs["before"], runs["after"])
