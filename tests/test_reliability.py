@@ -417,7 +417,10 @@ def test_a_report_never_writes_over_an_index_it_did_not_write(tmp_path):
     ("palm_length: 20.0", "expected palm_length > 0 metres and ≤ 0.5"),
     ("blade_reach: 1.0e+9", "expected blade_reach > 0 metres and ≤ 0.5"),
     ("blade_width: " + "9" * 400, "got an integer of 400 digits"),
-    ("clearance: 1.0e9", "got the text '1.0e9' (YAML reads an exponent without a sign as text"),
+    # an exponent without its sign is a number (YAML 1.2; PyYAML's 1.1 read it as text)
+    ("clearance: 1.0e9", "expected clearance ≥ 0 metres and ≤ 0.5 (gripper.MAX_GRIPPER_LENGTH), "
+                         "got 1000000000.0"),
+    ("clearance: ten mm", "got the text 'ten mm'"),
     ("opening_max: 97.7", "gripper files are in metres (millimetres?)"),
 ])
 def test_implausible_gripper_sizes_are_one_line_before_any_work(prefect_api, tmp_path, line,

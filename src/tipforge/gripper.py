@@ -51,7 +51,6 @@ object).
 
 from __future__ import annotations
 
-import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,9 +96,7 @@ def _check_length(gripper: str, name: str, value: Any, strict: bool) -> None:
     ``MAX_GRIPPER_LENGTH``; the message says what arrived and, where it can, why."""
     where = f"gripper {gripper!r}: expected {name} {'>' if strict else '≥'} 0 metres"
     if isinstance(value, str):
-        hint = (" (YAML reads an exponent without a sign as text: write 1.0e+9, not 1.0e9)"
-                if re.fullmatch(r"[-+]?\d+(\.\d*)?[eE]\d+", value.strip()) else "")
-        raise GripperError(f"{where}, got the text {value[:40]!r}{hint}")
+        raise GripperError(f"{where}, got the text {value[:40]!r}")
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise GripperError(f"{where}, got {type(value).__name__}")
     if isinstance(value, int) and abs(value) > 10 ** 6:
