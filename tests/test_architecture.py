@@ -286,7 +286,7 @@ def test_compare_runs_finds_a_changed_value(tmp_path):
 #: none may grow, and nothing may join.
 OVER_MODULES = {"src/tipforge/candidates.py": 513,
                 "src/tipforge/clustering.py": 699, "src/tipforge/fingertip.py": 681,
-                "src/tipforge/gripper.py": 581, "src/tipforge/planner.py": 946}
+                "src/tipforge/gripper.py": 581}
 OVER_FUNCTIONS = {("src/tipforge/candidates.py", "extract_areas"): 74,
                   ("src/tipforge/clustering.py", "cluster"): 71,
                   ("src/tipforge/clustering.py", "solve_suffix"): 67,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from tipforge import plan_scene as S
 from tipforge import planner as P
 from tipforge.candidates import extract_areas, level_lines, pointing_grid
 from tipforge.catalog import load_catalog, shipped_catalog
@@ -21,6 +22,7 @@ from tipforge.gripper import GripperSpec
 from tipforge.matching import costs, screen_objectives, screening_z
 from tipforge.planner import PlannerError, PlannerParams, plan
 from tipforge.shapes import build_mesh, build_shape
+from tipforge.top_grasps import grasp_key
 from tipforge.training import catalog_areas
 
 from .conftest import SHARED_MESHES, needs_shared_meshes
@@ -227,7 +229,7 @@ def test_screened_quality_on_the_shipped_benchmark(tips):
 def _level_of(scene, iterations: int):
     grid = np.linspace(-np.pi / 2, np.pi / 2, iterations)
     centre = P.Centre(point=scene.cloud.points.mean(axis=0), frame=scene.frame)
-    level, _ = P._level(scene, centre, grid, grid, pointing_grid(0.0, np.pi, iterations))
+    level, _ = S.cast_level(scene, centre, grid, grid, pointing_grid(0.0, np.pi, iterations))
     return level
 
 
@@ -240,19 +242,19 @@ def test_the_exact_rerank_recovers_what_the_screen_alone_misranks(tips):
     p = PlannerParams.paper(iterations=12, levels=1)
     misranked = 0
     for name in BENCHMARK:
-        scene = P._prepare(benchmark_mesh(name), tips["cap"], tips["groove"], p,
+        scene = S.prepare(benchmark_mesh(name), tips["cap"], tips["groove"], p,
                            np.random.default_rng(0), None)
         level = _level_of(scene, p.iterations)
         m = scene.matching
         areas = extract_areas(m.cloud, m.tree, level.pairs, level.pointing, m.tip,
                               screen=partial(screening_z, m.tips), targets=2)
-        scored = _scored(areas, m.min_points, P._new_counts())
+        scored = _scored(areas, m.min_points, S.new_counts())
         if len(scored.index) == 0:
             continue
         penalty = np.zeros(len(level.pairs))
         screen = screen_objectives(m, areas, scored, level, penalty)
         exact = costs(_gammas(m, *_areas_of(areas, scored.index, len(level.ts))))
-        found = score_screened(m, level, penalty, None, np.inf, P._new_counts())
+        found = score_screened(m, level, penalty, None, np.inf, S.new_counts())
         assert found.objective[found.best] == pytest.approx(exact.min(), rel=1e-12)
         misranked += int(np.argmin(screen) != np.argmin(exact))
     assert misranked >= 1  # the screen alone would have returned another grasp
@@ -278,7 +280,7 @@ def test_the_grid_samples_each_line_and_pointing_once():
 def test_batched_areas_are_extract_area(tips):
     """The batched extraction gives extract_area's point sets, in the cloud's order."""
     p = PlannerParams.paper(iterations=6, levels=1)
-    scene = P._prepare(benchmark_mesh("drilled-block"), tips["flat"], tips["flat"], p,
+    scene = S.prepare(benchmark_mesh("drilled-block"), tips["flat"], tips["flat"], p,
                        np.random.default_rng(1), None)
     level = _level_of(scene, 6)
     areas = extract_areas(scene.cloud, scene.tree, level.pairs, level.pointing, scene.matching.tip)
@@ -403,7 +405,7 @@ def test_a_grasp_with_the_palm_through_the_object_is_refused(tips):
 
     block = trimesh.creation.box(extents=[0.03, 0.03, 0.2])
     spec = GripperSpec()
-    scene = P._prepare(block, tips["flat"], tips["flat"], PlannerParams(), np.random.default_rng(0),
+    scene = S.prepare(block, tips["flat"], tips["flat"], PlannerParams(), np.random.default_rng(0),
                        None)
     obj = ObjectDistance(scene.rays, True)
     c1, c2 = np.array([[0.015, 0, 0]]), np.array([[-0.015, 0, 0]])
@@ -547,10 +549,10 @@ def test_the_compiled_sweep_equals_the_numpy_loop(tips):
     """tipforge.sweep_kernel against extract_areas' numpy loop on a level of the egg with a
     designed and a flat tip: the same areas, counts and screening sums."""
     mesh = benchmark_mesh("egg")
-    scene = P._prepare(mesh, tips["groove"], tips["flat"], SMALL, np.random.default_rng(1),
+    scene = S.prepare(mesh, tips["groove"], tips["flat"], SMALL, np.random.default_rng(1),
                        None)
     centre = P.Centre(point=scene.com, frame=scene.frame)
-    level, _ = P._level(scene, centre, *P._grid(SMALL, (0.0, 0.0, 0.0), 0, 7))
+    level, _ = S.cast_level(scene, centre, *S.level_grid(SMALL, (0.0, 0.0, 0.0), 0, 7))
     m = scene.matching
     assert len(level.pairs) > 10
     args = (m.cloud, m.tree, level.pairs, level.pointing, m.tip)
@@ -569,15 +571,15 @@ def test_a_refused_best_gives_way_to_the_next_grasp_and_all_refused_is_infeasibl
     every grasp leaves no grasp, and the note says why."""
     box = trimesh.creation.box(extents=[0.04, 0.05, 0.06])
     plain = plan(box, tips["flat"], tips["flat"], SMALL, rng=0)
-    first = P._key(plain.best)
+    first = grasp_key(plain.best)
 
     def all_but_the_first(grasps):
-        return [P._key(g) != first for g in grasps]
+        return [grasp_key(g) != first for g in grasps]
 
     r = plan(box, tips["flat"], tips["flat"], SMALL, rng=0, accept=all_but_the_first)
-    assert r.feasible and P._key(r.best) != first
+    assert r.feasible and grasp_key(r.best) != first
     assert r.best.objective >= plain.best.objective
-    assert all(P._key(g) != first for g in r.top) and "not held at rest" in r.note
+    assert all(grasp_key(g) != first for g in r.top) and "not held at rest" in r.note
     none = plan(box, tips["flat"], tips["flat"], SMALL, rng=0,
                 accept=lambda grasps: [False] * len(grasps))
     assert not none.feasible and "no grasp the pads hold at rest" in none.note
