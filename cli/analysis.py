@@ -30,15 +30,16 @@ def physics(
     with command():
         prefect_environment(verbose)
         from tipforge import evaluation
-        from tipforge.runs import read_manifest
-        from tipforge.runview import read_evaluated
+        from tipforge.runs import load_manifest
+        from tipforge.runview import RunView
 
-        read_manifest(run_dir)
-        if not (run_dir / "plans.parquet").is_file():
+        load_manifest(run_dir)
+        view = RunView.load(run_dir)
+        if not view.has("plans"):
             raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge "
                                 f"evaluate` first")
         check_physics()
-        evaluation.physics_pairs(read_evaluated(run_dir, "plans").to_pandas(), pair)
+        evaluation.physics_pairs(view.table("plans").to_pandas(), pair)
         check_runner(runner, workers, dask_address)
         from flows.physics import physics as physics_flow
 
@@ -81,20 +82,21 @@ def recommend(
         prefect_environment(verbose)
         from reports.summary import recommendation_lines
         from tipforge import coverage, recommendation
-        from tipforge.runs import read_manifest
-        from tipforge.runview import read_evaluated
+        from tipforge.runs import load_manifest
+        from tipforge.runview import RunView
 
-        manifest = read_manifest(run_dir)
+        manifest = load_manifest(run_dir)
         if not (run_dir / "plans.parquet").is_file():
             raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge run` or "
                                 f"`tipforge evaluate` first")
         coverage.LoadRule(load, safety_factor, density)  # its values checked before any work
-        evaluated = manifest.get("catalogs", {}).get("benchmark", {}).get("path")
-        if benchmark is None and evaluated is None:
+        evaluated = None if manifest.benchmark is None else manifest.benchmark.path
+        source = benchmark if benchmark is not None else evaluated
+        if source is None:
             raise TipforgeError(f"recommend: {run_dir} records no evaluation: run `tipforge "
                                 f"evaluate` first")
-        catalog = load_catalog(benchmark or evaluated)
-        plans = read_evaluated(run_dir, "plans", catalog.name).to_pandas()
+        catalog = load_catalog(source)
+        plans = RunView.load(run_dir, catalog.name).table("plans").to_pandas()
         designs = tuple(dict.fromkeys(t for t in (*plans.tip_a, *plans.tip_b)
                                       if t != recommendation.FLAT))
         recommendation.check_budgets(designs, mounts, print_)
@@ -106,7 +108,7 @@ def recommend(
         run_flow(recommend_flow, runner, None, None, run_dir=str(run_dir),
                   benchmark=str(benchmark) if benchmark else None, load=load,
                   safety_factor=safety_factor, density=density, mounts=mounts, prints=print_)
-        for line in recommendation_lines(run_dir):
+        for line in recommendation_lines(RunView.load(run_dir)):
             typer.echo(f"  {line}")
         typer.echo(f"report: {run_dir / 'report.html'}")
 

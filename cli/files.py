@@ -92,9 +92,9 @@ def config_show(
         import yaml
 
         from tipforge.run_config import run_config
-        from tipforge.runs import read_manifest
+        from tipforge.runs import load_manifest
 
-        recorded = read_manifest(run_dir).get("config")
+        recorded = load_manifest(run_dir).config
         if recorded is None:
             raise TipforgeError(f"{run_dir} records no run configuration (made before "
                                 f"tipforge recorded one: its parameters are in manifest.json)")

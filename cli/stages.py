@@ -138,8 +138,9 @@ def run(
         print_run(run_dir)
         if cfg.physics:
             from reports.summary import physics_agreement
+            from tipforge.runview import RunView
 
-            print_agreement(physics_agreement(run_dir))
+            print_agreement(physics_agreement(RunView.load(run_dir)))
         typer.echo(f"output: {run_dir}")
         typer.echo(f"report: {run_dir / 'report.html'}")
         outcome(state, "run")

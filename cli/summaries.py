@@ -4,19 +4,24 @@ recommendation, the physics check's agreement, a K sweep's verdict."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
+
+if TYPE_CHECKING:
+    from tipforge.runview import RunView
 
 
 def print_run(run_dir: Path, design: bool = True) -> None:
     from reports.summary import evaluation_summary, recommendation_lines, stability_summary
+    from tipforge.runview import RunView
 
+    view = RunView.load(run_dir)
     if design:
-        print_design(run_dir)
-    if not (run_dir / "plans.parquet").is_file():
+        print_design(view)
+    if not view.has("plans"):
         return
-    summary = evaluation_summary(run_dir)
+    summary = evaluation_summary(view)
     errors = f", {summary['errors']} of them internal errors" if summary.get("errors") else ""
     typer.echo(f"  {summary['plans']} plans ({summary['feasible']} feasible, "
                f"{summary['failed']} failed{errors})")
@@ -27,26 +32,25 @@ def print_run(run_dir: Path, design: bool = True) -> None:
                  else f"{r['median_break_force_n']:.1f} N (mean {r['mean_break_force_n']:.1f})")
         typer.echo(f"  {r['pair']:<10} median planner residual {rms}, median break force "
                    f"{force}")
-    for line in stability_summary(run_dir):
+    for line in stability_summary(view):
         typer.echo(f"  {line}")
-    for line in recommendation_lines(run_dir):
+    for line in recommendation_lines(view):
         typer.echo(f"  {line}")
 
 
-def print_design(run_dir: Path) -> None:
+def print_design(view: RunView) -> None:
     from reports.summary import design_summary
-    from tipforge import store
 
-    n = store.read_table(run_dir, "contact_areas").num_rows
+    n = view.table("contact_areas").num_rows
     typer.echo(f"  {n} contact areas, difference matrix {n} × {n}")
-    chosen = next(r for r in store.read_table(run_dir, "elbow").to_pylist() if r["chosen"])
+    chosen = next(r for r in view.table("elbow").to_pylist() if r["chosen"])
     typer.echo(f"  contact primitives: K = {chosen['k']} by the elbow of W(K) "
                f"({'proven optimal' if chosen['optimal'] else chosen['status']})")
-    for r in design_summary(run_dir):
+    for r in design_summary(view):
         typer.echo(f"  fingertip {r['fingertip']}: {r['areas']} areas, RMS residual "
                    f"{r['designed_rms_mm']:.3f} mm (least-squares fit: "
                    f"{r['least_squares_rms_mm']:.3f} mm, flat: {r['flat_rms_mm']:.3f} mm)")
-    typer.echo(f"  printable STL/3MF: {run_dir / 'fingertips'}")
+    typer.echo(f"  printable STL/3MF: {view.run_dir / 'fingertips'}")
 
 
 def print_sweep(sweep_dir: Path, run_dirs: dict[int, Path]) -> None:

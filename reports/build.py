@@ -30,7 +30,7 @@ from pathlib import Path
 from plotly.offline import get_plotlyjs
 
 from reports.index import ForeignIndexError, build_index
-from reports.page import BUILD_MARK, RENDER, STYLE, Page, table_or_none, template
+from reports.page import BUILD_MARK, RENDER, STYLE, Page, template
 from reports.sections import (
     dataset,
     fingertips,
@@ -42,32 +42,26 @@ from reports.sections import (
     stability,
 )
 from tipforge.atomic import write_text
-from tipforge.runs import read_manifest
+from tipforge.errors import StoreError
+from tipforge.runs import MANIFEST
+from tipforge.runview import RunView
 
 __all__ = ["BUILD_MARK", "ForeignIndexError", "build_index", "build_report"]
+
+#: The page's sections, in order; each draws itself from the run's view.
+SECTIONS = (overview, primitives, fingertips, planning, dataset, stability, physics,
+            recommendation)
 
 
 def build_report(run_dir: str | Path) -> Path:
     """Write ``run_dir/report.html`` (plus its CSV and SVG files); returns its path."""
     run = Path(run_dir)
-    manifest = read_manifest(run)
-    areas = table_or_none(run, "contact_areas")
-    elbow = table_or_none(run, "elbow")
-    prim = table_or_none(run, "primitives")
-    tips = table_or_none(run, "fingertips")
-    res = table_or_none(run, "design_residuals")
-    plans = table_or_none(run, "plans")
-    points = table_or_none(run, "plan_points")
+    view = RunView.load(run, settle=True)
+    if view.manifest is None:
+        raise StoreError(f"{run} is not a run directory (no {MANIFEST})")
     page = Page(run)
-    overview.section(page, manifest, plans, tips)
-    primitives.section(page, areas, elbow, prim)
-    fingertips.section(page, tips, res, areas, prim)
-    planning.section(page, plans, points, manifest)
-    dataset.section(page, run, plans)
-    stability.section(page, run)
-    physics.section(page, run)
-    recommendation.section(page, table_or_none(run, "coverage"),
-                           table_or_none(run, "recommendation"))
+    for part in SECTIONS:
+        part.section(page, view)
     title = f"tipforge run {run.name}"
     built = datetime.now(UTC).isoformat(timespec="seconds")
     html = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
@@ -75,13 +69,13 @@ def build_report(run_dir: str | Path) -> Path:
             f"<script>{get_plotlyjs()}</script></head><body>"
             f"<h1>{escape(title)}</h1>"
             f"<p>{BUILD_MARK}built {escape(built)}{BUILD_MARK} from the tables in this folder; "
-            f"created {escape(str(manifest.get('created', '')))}.</p>"
+            f"created {escape(view.manifest.created or '')}.</p>"
             '<nav><a href="#summary">summary</a><a href="#failures">failures</a>'
             '<a href="#primitives">primitives</a><a href="#fingertips">fingertips</a>'
             '<a href="#planning">planning</a><a href="#dataset">dataset</a>'
             '<a href="#stability">stability</a>'
             + ('<a href="#recommendation">recommendation</a>'
-               if all((run / f"{t}.parquet").is_file() for t in ("coverage", "recommendation"))
+               if all(view.has(t) for t in ("coverage", "recommendation"))
                else "")
             + '<a href="../index.html">all runs</a></nav>'
             + "\n".join(page.parts) + f"<script>var TIPFORGE_TEMPLATE = {template()};"

@@ -15,36 +15,38 @@ from reports.page import (
     STYLE,
     html_table,
     json_for_script,
-    table_or_none,
 )
 from tipforge.atomic import write_text
 from tipforge.errors import TipforgeError
-from tipforge.runs import read_manifest
+from tipforge.manifest import Manifest
+from tipforge.runview import RunView
 
 
 def _headline(run: Path) -> dict[str, Any] | None:
     try:
-        manifest = read_manifest(run)
+        view = RunView.load(run, settle=True)
     except TipforgeError:
         return None
+    if view.manifest is None:
+        return None
     try:
-        return _headline_figures(run, manifest)
+        return _headline_figures(view, view.manifest)
     except TipforgeError as exc:  # one damaged run must not take the index down
-        return {"run": run.name, "created": manifest.get("created", ""),
-                "status": manifest.get("status", "completed"), "problem": str(exc)[:200]}
+        return {"run": run.name, "created": view.manifest.created or "",
+                "status": view.manifest.status, "problem": str(exc)[:200]}
 
 
-def _headline_figures(run: Path, manifest: dict[str, Any]) -> dict[str, Any]:
-    # runs from before statuses were recorded finished; a killed run stays "running"
-    row: dict[str, Any] = {"run": run.name, "created": manifest.get("created", ""),
-                           "status": manifest.get("status", "completed")}
-    elbow = table_or_none(run, "elbow")
+def _headline_figures(view: RunView, manifest: Manifest) -> dict[str, Any]:
+    # a killed run stays "running" until its manifest is read (RunView.load settles it)
+    row: dict[str, Any] = {"run": view.run_dir.name, "created": manifest.created or "",
+                           "status": manifest.status}
+    elbow = view.frame("elbow")
     if elbow is not None:
         row["K"] = int(elbow[elbow.chosen].k.iloc[0])
-    res = table_or_none(run, "design_residuals")
+    res = view.frame("design_residuals")
     if res is not None:
         row["design residual (mm)"] = float(res[res.surface == "designed"].rms_mm.mean())
-    plans = table_or_none(run, "plans")
+    plans = view.frame("plans")
     if plans is not None:
         ok = plans[plans.status == "ok"]
         for pair, v in ok.groupby("pair").rms_mm.mean().items():
@@ -54,7 +56,7 @@ def _headline_figures(run: Path, manifest: dict[str, Any]) -> dict[str, Any]:
         common = designed.index.intersection(flat_cost.index)
         row["designed beats flat (residual)"] = (
             f"{int((designed[common] < flat_cost[common]).sum())}/{len(common)}")
-    stab = table_or_none(run, "stability")
+    stab = view.frame("stability")
     if stab is not None and not stab.empty:
         force = summary.paper_break_force(stab)
         if "flat-flat" in force.columns and len(force.columns) > 1:
@@ -72,17 +74,18 @@ INDEX_COMPARABLE_RUNS = 20
 def _plan_figures(run: Path) -> list[list[Any]] | None:
     """Per (object, pair) of a run: feasible, residual (mm), break force (N, the paper's
     minimum) and robustness, as compact rows for the index's comparison."""
-    plans = table_or_none(run, "plans")
+    view = RunView.load(run)
+    plans = view.frame("plans")
     if plans is None:
         return None
     table = plans[["object", "pair", "feasible", "rms_mm"]].copy()
-    stab = table_or_none(run, "stability")
+    stab = view.frame("stability")
     if stab is not None and not stab.empty:
         force = summary.paper_break_force(stab).stack().rename("force").reset_index()
         table = table.merge(force, on=["object", "pair"], how="left")
     else:
         table["force"] = np.nan
-    rob = table_or_none(run, "robustness")
+    rob = view.frame("robustness")
     if rob is not None and not rob.empty:
         table = table.merge(rob[["object", "pair", "success"]], on=["object", "pair"],
                             how="left")

@@ -15,7 +15,6 @@ import pandas as pd
 import plotly.graph_objects as go
 
 from tipforge.atomic import write_text
-from tipforge.runview import read_evaluated
 
 #: Display budget: contact areas thinned to at most this many points each, so the report
 #: stays small and opens fast (meshes: :mod:`reports.grasps`).
@@ -23,14 +22,6 @@ MAX_AREA_POINTS = 400
 
 
 BUILD_MARK = "<!-- build-time -->"
-
-
-def table_or_none(run_dir: Path, name: str) -> pd.DataFrame | None:
-    """A table of the run, None where the run has none; a table that is there but unreadable or
-    of another schema is an error naming its file (:func:`tipforge.store.read_table`)."""
-    if not (Path(run_dir) / f"{name}.parquet").is_file():
-        return None
-    return read_evaluated(run_dir, name).to_pandas()
 
 
 def json_for_script(obj: Any) -> str:

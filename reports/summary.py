@@ -1,15 +1,14 @@
 """Summaries of a run's tables: what the command line prints, the Prefect artifacts show and
-the report's figures draw, computed once so they always agree (medians and means both)."""
+the report's figures draw, computed once so they always agree (medians and means both),
+each from a run's :class:`tipforge.runview.RunView`."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from tipforge import store
-from tipforge.runview import read_evaluated
+from tipforge.runview import RunView
 from tipforge.stability import PAPER_DIRECTIONS
 
 
@@ -43,14 +42,14 @@ def robustness_verdicts(rob: Any, pair: str, flat: str = "flat-flat") -> dict[st
     return out
 
 
-def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
+def stability_wins(view: RunView) -> list[dict[str, Any]]:
     """The paper's comparison per designed pair: on how many objects it beats the flat pair in
     break force (min over the paper's four directions) and in robustness, decided by the exact
     McNemar test at 5 % on the paired per-sample outcomes (:func:`robustness_verdicts`): wins,
     losses, no significant difference, and ties (identical outcomes) each counted. Only
     objects where both pairs have a grasp count."""
-    stab = read_evaluated(run_dir, "stability").to_pandas()
-    rob = read_evaluated(run_dir, "robustness").to_pandas()
+    stab = view.table("stability").to_pandas()
+    rob = view.table("robustness").to_pandas()
     if stab.empty:
         return []
     force = paper_break_force(stab)
@@ -70,18 +69,18 @@ def stability_wins(run_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def stability_summary(run_dir: Path) -> list[str]:
+def stability_summary(view: RunView) -> list[str]:
     """:func:`stability_wins` in words."""
-    if read_evaluated(run_dir, "stability").num_rows == 0:
+    if view.table("stability").num_rows == 0:
         return ["stability: no feasible grasp to test"]
     lines = [f"{r['pair']} beats flat-flat: break force on {r['break_force_wins']}/"
              f"{r['objects']} objects, robustness on {r['robustness_wins']}/"
              f"{r['robustness_objects']} (paired McNemar test at 5 %: "
              f"{r['robustness_losses']} worse, {r['robustness_no_difference']} no significant "
              f"difference, {r['robustness_ties']} ties)"
-             for r in stability_wins(run_dir)]
+             for r in stability_wins(view)]
     lines = lines or ["stability: no designed pair to compare with the flat pair"]
-    unheld = not_in_equilibrium(run_dir)
+    unheld = not_in_equilibrium(view)
     if unheld:
         lines.append(f"not in equilibrium (squeezed out under no load, 0 N in every "
                      f"direction): {len(unheld)} plans: "
@@ -90,9 +89,9 @@ def stability_summary(run_dir: Path) -> list[str]:
     return lines
 
 
-def not_in_equilibrium(run_dir: Path) -> list[tuple[str, str]]:
+def not_in_equilibrium(view: RunView) -> list[tuple[str, str]]:
     """The (object, pair) plans whose grasp has no rest position (tipforge.stability)."""
-    stab = read_evaluated(run_dir, "stability").to_pandas()
+    stab = view.table("stability").to_pandas()
     if "equilibrium" not in stab or stab.empty:
         return []
     bad = stab[stab.equilibrium == False].drop_duplicates(["object", "pair"])  # noqa: E712
@@ -115,10 +114,10 @@ def _failure(plans: Any, failed: Any) -> str:
             f"{first.iloc[0]['message']}")
 
 
-def evaluation_summary(run_dir: Path) -> dict[str, Any]:
+def evaluation_summary(view: RunView) -> dict[str, Any]:
     """Counts of the run's plans, the first failure and per-pair figures (for artifacts)."""
-    plans = read_evaluated(run_dir, "plans").to_pandas()
-    stab = read_evaluated(run_dir, "stability").to_pandas()
+    plans = view.table("plans").to_pandas()
+    stab = view.table("stability").to_pandas()
     force = paper_break_force(stab) if not stab.empty else None
     failed = plans[plans.status.isin(FAILED_STATUSES)]
     rows = []
@@ -143,10 +142,10 @@ def evaluation_summary(run_dir: Path) -> dict[str, Any]:
     }
 
 
-def design_summary(run_dir: Path) -> list[dict[str, Any]]:
+def design_summary(view: RunView) -> list[dict[str, Any]]:
     """Per fingertip: its primitive's areas and the mean RMS residual of the designed surface,
     the bounded least-squares fit and the flat fingertip."""
-    res = store.read_table(run_dir, "design_residuals").to_pandas()
+    res = view.table("design_residuals").to_pandas()
     rows = []
     for (prim, tip), group in res[res.surface == "designed"].groupby(["primitive", "fingertip"]):
         same = res[res.primitive == prim]
@@ -158,11 +157,11 @@ def design_summary(run_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def physics_agreement(run_dir: Path) -> dict[str, Any]:
+def physics_agreement(view: RunView) -> dict[str, Any]:
     """:func:`tipforge.physics.agreement` over the run's ``physics_check`` table."""
     from tipforge.physics import agreement
 
-    return agreement(read_evaluated(run_dir, "physics_check").to_pandas())
+    return agreement(view.table("physics_check").to_pandas())
 
 
 def _names(names: Any, limit: int = 8) -> str:
@@ -171,12 +170,12 @@ def _names(names: Any, limit: int = 8) -> str:
     return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
 
 
-def recommendation_lines(run_dir: Path) -> list[str]:
+def recommendation_lines(view: RunView) -> list[str]:
     """The recommendation asked for (``recommendation`` table, its ``asked`` rows): per
     question its exact answer beside the greedy one, then one line per chosen pair."""
-    if not (Path(run_dir) / "recommendation.parquet").is_file():
+    if not view.has("recommendation"):
         return []
-    rows = [r for r in store.read_table(run_dir, "recommendation").to_pylist() if r["asked"]]
+    rows = [r for r in view.table("recommendation").to_pylist() if r["asked"]]
     if not rows:
         return []
     lines = [f"every grasp must hold {rows[0]['load_rule']} in every paper direction "

@@ -128,11 +128,11 @@ def merge_plans(run_dir: Path, keys: list[str], benchmark: str) -> Path:
 def name_unnamed_rows(run_dir: Path) -> None:
     """Rows of a run from before tables named their benchmark get the catalog the run's last
     evaluation read (before a new evaluation begins)."""
-    from tipforge.runview import BENCHMARK_TABLES, evaluated_benchmark
+    from tipforge.runview import BENCHMARK_TABLES
 
     if not (Path(run_dir) / runs.MANIFEST).is_file():
         return
-    benchmark = evaluated_benchmark(runs.read_manifest(run_dir, settle=False))
+    benchmark = runs.load_manifest(run_dir, settle=False).evaluated_benchmark
     if benchmark is not None:
         plan_parts.name_unnamed_rows(run_dir, BENCHMARK_TABLES, benchmark)
 

@@ -16,27 +16,28 @@ from tipforge import evaluation, plan_parts, store
 def jobs(run_dir: Path, pairs: list[str] | None) -> tuple[list[tuple[str, list[str]]], str]:
     """(object, pairs) of the plans to simulate, and the benchmark catalog their meshes are
     read from (the one the last evaluation recorded)."""
-    from tipforge.runs import read_manifest
+    from tipforge.runview import RunView
 
-    path = read_manifest(run_dir)["catalogs"]["benchmark"]["path"]
-    return evaluation.physics_jobs(run_dir, pairs), str(path)
+    view = RunView.load(run_dir, settle=True)
+    return evaluation.physics_jobs(view, pairs), str(view.catalog.path)
 
 
 # not cached: the task reads the run's plans, designs and meshes, which its inputs do not name
 @task(name="physics-object", task_run_name="physics-{obj_name}", cache_policy=NO_CACHE)
 def simulate_object(run_dir: Path, obj_name: str, pairs: list[str]) -> list[dict[str, Any]]:
     """One object's plans simulated (its convex decomposition shared by its pairs)."""
-    return evaluation.physics_object(run_dir, obj_name, pairs)
+    from tipforge.runview import RunView
+
+    return evaluation.physics_object(RunView.load(run_dir), obj_name, pairs)
 
 
 @task(name="write-physics-check", retries=2, retry_delay_seconds=1, cache_policy=NO_CACHE)
 def write(run_dir: Path, rows: list[dict[str, Any]]) -> Path:
     """The ``physics_check`` rows of the run's last evaluated benchmark (the others' kept)."""
-    from tipforge.runs import read_manifest
-    from tipforge.runview import evaluated_benchmark
+    from tipforge.runs import load_manifest
 
     table = store.rows_table("physics_check", rows)
-    benchmark = evaluated_benchmark(read_manifest(run_dir, settle=False))
+    benchmark = load_manifest(run_dir, settle=False).evaluated_benchmark
     if benchmark is None:
         return store.write_table(run_dir, "physics_check", table)
     return plan_parts.replace_benchmark_rows(run_dir, "physics_check", table, benchmark)

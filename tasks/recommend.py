@@ -11,7 +11,7 @@ from prefect.cache_policies import NO_CACHE
 
 from tipforge import coverage, recommendation
 from tipforge.catalog import load_catalog
-from tipforge.runview import read_evaluated
+from tipforge.runview import RunView
 
 
 # not cached: it reads the run's plans and stability tables, which its inputs do not name
@@ -21,22 +21,22 @@ def recommend(run_dir: Path, benchmark: str, rule: coverage.LoadRule, mounts: in
     """The ``coverage`` and ``recommendation`` tables of the run for ``benchmark``'s
     objects."""
     catalog = load_catalog(benchmark)
+    view = RunView.load(run_dir, catalog.name)
     return recommendation.recommendation_tables(
-        catalog.objects, read_evaluated(run_dir, "plans", catalog.name).to_pandas(),
-        read_evaluated(run_dir, "stability", catalog.name).to_pandas(), rule, mounts, prints,
-        str(run_dir))
+        catalog.objects, view.table("plans").to_pandas(), view.table("stability").to_pandas(),
+        rule, mounts, prints, str(run_dir))
 
 
 @task(name="recommend-catalog", cache_policy=NO_CACHE)
 def catalog(run_dir: Path, benchmark: str | None) -> str:
     """The catalog whose objects a recommendation is for: the given one, else the one the
     run's last evaluation read."""
-    from tipforge.runs import read_manifest
+    from tipforge.runs import load_manifest
 
     if benchmark:
         return benchmark
-    record = read_manifest(run_dir).get("catalogs", {}).get("benchmark")
-    if not isinstance(record, dict) or "path" not in record:
+    record = load_manifest(run_dir).benchmark
+    if record is None or record.path is None:
         raise coverage.CoverageError(f"recommend: {run_dir} records no evaluation: run "
                                      f"`tipforge evaluate` first")
-    return str(record["path"])
+    return record.path

@@ -31,8 +31,9 @@ def build_report(run_dir: Path) -> Path:
 def design_summary(run_dir: Path) -> list[dict[str, Any]]:
     """Per fingertip: its areas and residuals, designed against flat (a table artifact)."""
     from reports.summary import design_summary as summary
+    from tipforge.runview import RunView
 
-    rows = summary(run_dir)
+    rows = summary(RunView.load(run_dir))
     create_table_artifact(key="design-residuals", table=rows, description=(
         f"Design residuals of {Path(run_dir).name}: RMS height error per fingertip on its "
         f"primitive's training areas, designed vs flat (mm)"))
@@ -44,13 +45,15 @@ def evaluation_summary(run_dir: Path) -> dict[str, Any]:
     """The run's plans counted, per pair, and the designed pairs against flat (artifacts)."""
     from reports.summary import evaluation_summary as summary
     from reports.summary import stability_wins
+    from tipforge.runview import RunView
 
-    result = summary(run_dir)
+    view = RunView.load(run_dir)
+    result = summary(view)
     name = Path(run_dir).name
     create_table_artifact(key="residual-summary", table=result["pairs"], description=(
         f"Planner residuals of {name} per fingertip pair (RMS height error per finger, mm, "
         f"median and mean) and break force (min over ±X, ±Z, N)"))
-    wins = stability_wins(run_dir)
+    wins = stability_wins(view)
     if wins:
         create_table_artifact(key="stability-summary", table=wins, description=(
             f"Designed pairs against the flat pair in {name}: objects on which each beats it "
@@ -70,8 +73,9 @@ def publish_report(report: Path, run_id: str) -> str:
 def physics_agreement(run_dir: Path) -> dict[str, Any]:
     """How the model and MuJoCo agree over the run's ``physics_check`` (a table artifact)."""
     from reports.summary import physics_agreement as agreement
+    from tipforge.runview import RunView
 
-    result = agreement(run_dir)
+    result = agreement(RunView.load(run_dir))
     create_table_artifact(key="physics-agreement", table=[
         {"direction": d, **v} for d, v in result["directions"].items()], description=(
         f"Break force, quasi-static model against MuJoCo, in {Path(run_dir).name}: Spearman "

@@ -32,6 +32,7 @@ from tests.conftest import (
 from tipforge import designing, evaluation, plan_parts, runs, store
 from tipforge.errors import TipforgeError
 from tipforge.provenance import input_digest
+from tipforge.runview import RunView
 
 pytestmark = pytest.mark.slow
 
@@ -158,7 +159,7 @@ def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: P
     wins = artifacts("stability-summary", "pipeline")
     assert len(table) == 1 and len(link) == 1 and len(wins) == 1
     win_rows = json.loads(wins[0].data) if isinstance(wins[0].data, str) else wins[0].data
-    assert win_rows == summary.stability_wins(pipeline_run.run_dir)
+    assert win_rows == summary.stability_wins(RunView.load(pipeline_run.run_dir))
     assert {r["pair"] for r in win_rows} == {"I-I", "I-II", "I-III", "II-II", "II-III",
                                              "III-III"}
     assert all(r["objects"] == 2 and 0 <= r["break_force_wins"] <= 2 for r in win_rows)
@@ -675,4 +676,4 @@ def test_a_second_benchmark_keeps_the_first_catalogs_rows(pipeline_run: Pipeline
     # the page and the summaries are of the last evaluation, and say the other is kept
     html = (run / "report.html").read_text()
     assert "evaluated on several benchmark catalogs" in html and "small (21 plans)" in html
-    assert summary.evaluation_summary(run)["plans"] == 2
+    assert summary.evaluation_summary(RunView.load(run))["plans"] == 2

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from html import escape
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,29 +13,30 @@ from reports import summary
 from reports.page import (
     Page,
     fmt,
-    table_or_none,
 )
 from tipforge import store
+from tipforge.runview import RunView
 
 
-def section(page: Page, run_dir: Path, plans: pd.DataFrame | None) -> None:
+def section(page: Page, view: RunView) -> None:
     """One sortable table of every (object, pair), and the per-pair statistics the command
     line prints (medians and means)."""
+    plans = view.frame("plans")
     page.h2("Dataset: every object and pair", "dataset")
     if plans is None:
         page.missing("No grasp planning in this run: the plans table is missing.")
         return
-    stats = pd.DataFrame(summary.evaluation_summary(run_dir)["pairs"])
+    stats = pd.DataFrame(summary.evaluation_summary(view)["pairs"])
     page.table(stats, "Per pair over the feasible plans (the same figures as the command line)")
     table = plans[["object", "pair", "status", "feasible", "rms_mm", "opening", "clearance",
                    "seconds"]].copy()
     table["opening"] = table.opening * 1e3
     table["clearance"] = table.clearance * 1e3
-    stab = table_or_none(run_dir, "stability")
+    stab = view.frame("stability")
     if stab is not None and not stab.empty:
         force = summary.paper_break_force(stab).stack().rename("break force (N)")
         table = table.merge(force.reset_index(), on=["object", "pair"], how="left")
-    rob = table_or_none(run_dir, "robustness")
+    rob = view.frame("robustness")
     if rob is not None and not rob.empty:
         table = table.merge(rob[["object", "pair", "success", "p5_force"]].rename(
             columns={"success": "robustness", "p5_force": "p5 force (N)"}),

@@ -12,18 +12,19 @@ from reports.page import (
     thin,
 )
 from tipforge import bezier, store
+from tipforge.runview import RunView
 
 
-def section(page: Page, tips: pd.DataFrame | None, res: pd.DataFrame | None,
-                areas: pd.DataFrame | None, prim: pd.DataFrame | None) -> None:
+def section(page: Page, view: RunView) -> None:
+    tips, res, areas, prim = (view.frame(n) for n in ("fingertips", "design_residuals",
+                                                       "contact_areas", "primitives"))
     page.h2("Fingertips (Fig 4, Fig 7)", "fingertips")
     if tips is None or res is None or areas is None or prim is None:
         page.missing("No fingertip designs in this run: the fingertips table is missing.")
         return
     page.table(tips[["fingertip", "primitive", "n_areas", "objective", "initial_objective",
                      "converged", "status", "iterations", "seconds"]], "designs")
-    points = store.points_from_column(store.read_table(page.run_dir, "contact_areas")
-                                      .column("points"))
+    points = store.points_from_column(view.table("contact_areas").column("points"))
     by_id = dict(zip(areas.area_id, points, strict=True))
     for row in (dict(r) for r in tips.to_dict("records")):
         if row["primitive"] is None or pd.isna(row["primitive"]):

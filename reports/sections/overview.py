@@ -12,44 +12,54 @@ from reports.page import (
     Page,
     html_table,
 )
-from tipforge.runview import benchmark_counts, evaluated_benchmark
+from tipforge.manifest import CatalogRecord, Manifest
+from tipforge.runview import RunView, benchmark_counts
 
 
-def section(page: Page, manifest: dict[str, Any], plans: pd.DataFrame | None,
-             fingertips: pd.DataFrame | None) -> None:
+def section(page: Page, view: RunView) -> None:
     page.h2("Run summary", "summary")
-    _benchmarks(page, manifest)
+    plans, fingertips = view.frame("plans"), view.frame("fingertips")
+    _benchmarks(page, view)
+    if view.manifest is not None:
+        _record(page, view.manifest)
+    _failures(page, plans, fingertips)
+
+
+def _record(page: Page, manifest: Manifest) -> None:
+    """What each stage read, the timings, the versions and the parameters."""
     rows = []
-    for k, stage in enumerate(manifest.get("stages", [])):
-        cats = stage.get("catalogs") or {"": {}}
-        seconds = sum(v for v in (stage.get("timings_s") or {}).values()
-                      if isinstance(v, int | float))
-        for role, v in cats.items():
-            rows.append({"#": k + 1, "stage": stage.get("stage"), "status": stage.get("status"),
-                         "started": stage.get("started"), "seconds": round(seconds, 1),
-                         "read": role, "name": v.get("name"), "file": v.get("path"),
-                         "sha256": str(v.get("sha256", ""))[:16]})
+    for k, stage in enumerate(manifest.stages):
+        read: dict[str, CatalogRecord | None] = {**stage.catalogs} or {"": None}
+        for role, v in read.items():
+            rows.append({"#": k + 1, "stage": stage.stage, "status": stage.status,
+                         "started": stage.started, "seconds": round(stage.seconds, 1),
+                         "read": role, "name": None if v is None else v.name,
+                         "file": None if v is None else v.path,
+                         "sha256": "" if v is None else (v.sha256 or "")[:16]})
     if not rows:  # runs recorded before stages were
-        rows = [{"read": k, "name": v.get("name"), "file": v.get("path"),
-                 "sha256": str(v.get("sha256", ""))[:16]}
-                for k, v in manifest.get("catalogs", {}).items()]
-    params = manifest.get("parameters", {})
+        rows = [{"read": k, "name": v.name, "file": v.path, "sha256": (v.sha256 or "")[:16]}
+                for k, v in manifest.catalogs.items()]
     # the report's own build time is recorded after it is written: not part of the page
-    timings = {k: v for k, v in manifest.get("timings_s", {}).items() if k != "report"}
-    versions = manifest.get("versions", {})
+    timings = {k: v for k, v in manifest.timings_s.items() if k != "report"}
     boxes = [html_table(pd.DataFrame(rows), "what each stage read, in order"),
              html_table(pd.DataFrame([{"stage": k, "seconds": v} for k, v in timings.items()]),
-                         "timings"),
-             html_table(pd.DataFrame([{"package": k, "version": v} for k, v in versions.items()]
-                                      + [{"package": "git revision",
-                                          "version": manifest.get("git_revision")}]),
-                         "versions")]
-    for group, values in params.items():
-        flat_params = pd.json_normalize(values, sep=".").T.reset_index()
+                        "timings"),
+             html_table(pd.DataFrame([{"package": k, "version": v}
+                                      for k, v in manifest.versions.items()]
+                                     + [{"package": "git revision",
+                                         "version": manifest.git_revision}]),
+                        "versions")]
+    for group, values in manifest.parameters.items():
+        flat_params = pd.json_normalize(dict(values), sep=".").T.reset_index()
         flat_params.columns = ["parameter", "value"]
         boxes.append(html_table(flat_params, f"{group} parameters and seeds"))
     page.parts.append('<div class="cols">' + "".join(f"<div>{b}</div>" for b in boxes)
                       + "</div>")
+
+
+def _failures(page: Page, plans: pd.DataFrame | None, fingertips: pd.DataFrame | None
+              ) -> None:
+    """The plans not made and the designs not converged, one row each."""
     page.parts.append('<h3 id="failures">Failures</h3>')
     fails: list[dict[str, Any]] = []
     if plans is not None:
@@ -76,12 +86,12 @@ def section(page: Page, manifest: dict[str, Any], plans: pd.DataFrame | None,
             f"{o}: {m}" for o, m in zip(big.object, big.message, strict=True)) + ".")
 
 
-def _benchmarks(page: Page, manifest: dict[str, Any]) -> None:
+def _benchmarks(page: Page, view: RunView) -> None:
     """Which of the run's evaluations the page shows, where it holds several."""
-    counts = benchmark_counts(page.run_dir)
+    counts = benchmark_counts(view.run_dir)
     if len(counts) < 2:
         return
-    shown = evaluated_benchmark(manifest)
+    shown = view.benchmark
     others = ", ".join(f"{name or 'an earlier one'} ({n} plans)"
                        for name, n in counts.items() if name != shown)
     page.p(f"This run was evaluated on several benchmark catalogs; the page shows the last, "

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from html import escape
-from pathlib import Path
 
 import pandas as pd
 import plotly.graph_objects as go
@@ -12,20 +11,20 @@ from plotly.subplots import make_subplots
 from reports import summary, svg
 from reports.page import (
     Page,
-    table_or_none,
 )
 from tipforge import store
+from tipforge.runview import RunView
 
 
-def section(page: Page, run_dir: Path) -> None:
-    check = table_or_none(run_dir, "physics_check")
+def section(page: Page, view: RunView) -> None:
+    check = view.frame("physics_check")
     if check is None:
         return  # an optional stage (tipforge physics): no section when it has not run
     page.h2("Physics check: the pull test in MuJoCo", "physics")
     if check.empty:
         page.missing("The physics check simulated no plan.")
         return
-    figures = summary.physics_agreement(run_dir)
+    figures = summary.physics_agreement(view)
     page.table(pd.DataFrame([{"direction": d, **v} for d, v in figures["directions"].items()]),
                "Break force, model against MuJoCo, per direction: Spearman rank correlation "
                "over plans (undefined where one side's forces do not vary) and median ratio "

@@ -18,25 +18,20 @@ from reports.page import (
     fmt,
 )
 from tipforge import store
-from tipforge.catalog import load_catalog
 from tipforge.errors import TipforgeError
-from tipforge.gripper import GripperSpec
-from tipforge.shapes import build_mesh
+from tipforge.runview import RunView
 
 
-def section(page: Page, plans: pd.DataFrame | None, points: pd.DataFrame | None,
-              manifest: dict[str, Any]) -> None:
+def section(page: Page, view: RunView) -> None:
     page.h2("Planning on novel objects (Fig 5, Fig 10, Fig 11)", "planning")
+    plans, points = view.frame("plans"), view.frame("plan_points")
     if plans is None or points is None:
         page.missing("No grasp planning in this run: the plans table is missing.")
         return
     ok = plans[plans.status == "ok"]
     objects = list(dict.fromkeys(plans.object))
     _residuals(page, plans, objects)
-    catalog = _benchmark_catalog(page, manifest)
-    designs = (store.load_designs(page.run_dir / "fingertips.parquet")
-               if (page.run_dir / "fingertips.parquet").is_file() else {})
-    gripper = _recorded_gripper(manifest)
+    pictured = _pictured(page, view)
     page.parts.append(VIEWER)
     page.p("Each picture (Fig 10): the object (grey) and, drawn over it, the fingertip on c1 "
            "(blue: the pair's first fingertip, tip_a) and on c2 (red), the gripper's rigid "
@@ -52,8 +47,7 @@ def section(page: Page, plans: pd.DataFrame | None, points: pd.DataFrame | None,
                                             zip(others.pair, others.status, strict=True)) + ".")
         rows = ok[ok.object == obj]
         if not rows.empty:
-            _object_pictures(page, obj, rows, catalog, designs, gripper,
-                             points[points.object == obj])
+            _object_pictures(page, view, obj, rows, pictured, points[points.object == obj])
 
 
 def _residuals(page: Page, plans: pd.DataFrame, objects: list[str]) -> None:
@@ -72,16 +66,15 @@ def _residuals(page: Page, plans: pd.DataFrame, objects: list[str]) -> None:
         "Fig 11: planner residuals", "RMS height error (mm)"))
 
 
-def _object_pictures(page: Page, obj: str, rows: Any, catalog: Any,
-                     designs: dict[str, Any], gripper: GripperSpec | None,
+def _object_pictures(page: Page, view: RunView, obj: str, rows: Any, pictured: bool,
                      searched: pd.DataFrame) -> None:
     """One object's feasible plans: a picture per pair over the object's own, the 3-D view's
     button and the plans' numbers (or why there are no pictures)."""
     key = store.file_key(obj)
-    mesh = None
-    if catalog is not None and obj in catalog.names:
+    designs, mesh = view.designs, None
+    if pictured and obj in view.catalog.names:
         try:
-            mesh = build_mesh(catalog[obj])
+            mesh = view.mesh(obj)
         except TipforgeError as exc:
             page.missing(f"Mesh of {obj} cannot be built: {exc}")
     missing = [t for r in rows.itertuples() for t in (r.tip_a, r.tip_b) if t not in designs]
@@ -89,7 +82,7 @@ def _object_pictures(page: Page, obj: str, rows: Any, catalog: Any,
         page.missing(f"No pictures of {obj}: " + (f"fingertips {sorted(set(missing))} are "
                      "not in the run's designs" if missing else "its mesh is not available"))
         return
-    pictures = grasps.object_pictures(mesh, obj, rows, designs, gripper, searched)
+    pictures = grasps.object_pictures(mesh, obj, rows, designs, view.gripper, searched)
     page.write_grasp(key, pictures.object_svg)
     back = escape(quote(f"figures/grasps/{key}.svg"))
     size = f'width="{render.SIZE[0]}" height="{render.SIZE[1]}"'
@@ -113,22 +106,17 @@ def _object_pictures(page: Page, obj: str, rows: Any, catalog: Any,
     page.data(f"plan_{key}", rows[cols])
 
 
-def _benchmark_catalog(page: Page, manifest: dict[str, Any]) -> Any:
-    """The benchmark catalog the last evaluation read (its meshes draw the pictures)."""
-    cat_path = manifest.get("catalogs", {}).get("benchmark", {}).get("path")
-    if cat_path and Path(cat_path).is_file():
+def _pictured(page: Page, view: RunView) -> bool:
+    """Whether the benchmark catalog the last evaluation read is there to draw the pictures
+    of the planned grasps with its meshes (else the page says why not)."""
+    path = view.catalog_path
+    if path and Path(path).is_file():
         try:
-            return load_catalog(cat_path)
+            _ = view.catalog  # read now, so a bad catalog is named once
+            return True
         except TipforgeError as exc:
-            page.missing(f"Benchmark catalog {cat_path} cannot be read: {exc}")
-            return None
-    page.missing(f"Benchmark catalog {cat_path!r} is not available: the pictures of the "
+            page.missing(f"Benchmark catalog {path} cannot be read: {exc}")
+            return False
+    page.missing(f"Benchmark catalog {path!r} is not available: the pictures of the "
                  "planned grasps need its meshes.")
-    return None
-
-
-def _recorded_gripper(manifest: dict[str, Any]) -> GripperSpec | None:
-    """The gripper the last evaluation planned with, as its manifest recorded it."""
-    record = (manifest.get("parameters", {}).get("evaluate", {}).get("planner", {})
-              .get("gripper"))
-    return GripperSpec.from_dict(record) if isinstance(record, dict) else None
+    return False

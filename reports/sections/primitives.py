@@ -16,10 +16,11 @@ from reports.page import (
 )
 from tipforge import store
 from tipforge.clustering import adjusted_rand_index
+from tipforge.runview import RunView
 
 
-def section(page: Page, areas: pd.DataFrame | None, elbow: pd.DataFrame | None,
-                prim: pd.DataFrame | None) -> None:
+def section(page: Page, view: RunView) -> None:
+    areas, elbow, prim = (view.frame(n) for n in ("contact_areas", "elbow", "primitives"))
     page.h2("Contact primitives (Fig 6)", "primitives")
     if elbow is None or prim is None or areas is None:
         page.missing("No clustering in this run: the elbow and primitives tables are missing.")
@@ -44,8 +45,7 @@ def section(page: Page, areas: pd.DataFrame | None, elbow: pd.DataFrame | None,
     page.p(f"K = {chosen}; agreement of the primitives with the catalog's geometry labels "
            f"(adjusted Rand index): {ari:.3f}.")
     page.table(merged, "contact areas per primitive")
-    points = store.points_from_column(store.read_table(page.run_dir, "contact_areas")
-                                      .column("points"))
+    points = store.points_from_column(view.table("contact_areas").column("points"))
     fig = go.Figure()
     cols = math.ceil(math.sqrt(len(points)))
     primitive_of = dict(zip(merged.area_id, merged.primitive, strict=True))

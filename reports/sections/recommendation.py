@@ -14,12 +14,13 @@ from plotly.subplots import make_subplots
 
 from reports import summary, svg
 from tipforge import store
+from tipforge.runview import RunView
 
 
-def section(page: Any, coverage: pd.DataFrame | None,
-            recommendation: pd.DataFrame | None) -> None:
+def section(page: Any, view: RunView) -> None:
     """Append the section to ``page`` (the report's page kit); nothing before an evaluation
     has made the tables."""
+    coverage, recommendation = view.frame("coverage"), view.frame("recommendation")
     if coverage is None or recommendation is None:
         return
     page.h2("Which pairs to mount, which designs to print", "recommendation")
@@ -29,7 +30,7 @@ def section(page: Any, coverage: pd.DataFrame | None,
            "objects first, then the most margin (log₂ of the least break force over the load, "
            "summed); the greedy answer adds the pair (or design) that gains most, one at a "
            "time. `tipforge recommend RUN --mounts M --print N --load L` asks again.")
-    lines = summary.recommendation_lines(page.run_dir)
+    lines = summary.recommendation_lines(view)
     page.parts.append("<pre>" + escape("\n".join(lines)) + "</pre>")
     _curve(page, recommendation)
     _uncovered(page, recommendation)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from html import escape
-from pathlib import Path
 
 import pandas as pd
 import plotly.graph_objects as go
@@ -11,15 +10,14 @@ import plotly.graph_objects as go
 from reports import summary, svg
 from reports.page import (
     Page,
-    table_or_none,
 )
 from tipforge.defaults import DYNAMOMETER_LIMIT
+from tipforge.runview import RunView
 
 
-def section(page: Page, run_dir: Path) -> None:
+def section(page: Page, view: RunView) -> None:
     page.h2("Stability and robustness (Fig 13)", "stability")
-    stab = table_or_none(run_dir, "stability")
-    rob = table_or_none(run_dir, "robustness")
+    stab, rob = view.frame("stability"), view.frame("robustness")
     if stab is None or rob is None:
         page.missing("Not computed in this run: the stability and robustness tables are "
                      "missing, so there are no break forces to draw against the "
@@ -62,5 +60,5 @@ def section(page: Page, run_dir: Path) -> None:
                       yaxis_title="N", height=380)
     page.figure(fig, "robustness", rob, "The probability of still resisting the stated pull "
                 "is the success column of the numbers.")
-    lines = summary.stability_summary(run_dir)
+    lines = summary.stability_summary(view)
     page.parts.append("<ul>" + "".join(f"<li>{escape(x)}</li>" for x in lines) + "</ul>")

@@ -31,7 +31,7 @@ from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
 from tipforge.planner import PlannerParams, plan
 from tipforge.robustness import robustness
-from tipforge.runview import read_evaluated
+from tipforge.runview import RunView
 from tipforge.shapes import build_mesh
 from tipforge.stability import Holding, StabilityParams, pull_test
 from tipforge.training import object_seed
@@ -387,34 +387,28 @@ def physics_pairs(plans: Any, pairs: list[str] | None = None) -> list[str]:
     return [*chosen, "flat-flat"]
 
 
-def physics_jobs(run_dir: Path, pairs: list[str] | None = None) -> list[tuple[str, list[str]]]:
+def physics_jobs(view: RunView, pairs: list[str] | None = None) -> list[tuple[str, list[str]]]:
     """(object, pairs) of the feasible plans the physics check simulates, per object."""
-    plans = read_evaluated(run_dir, "plans").to_pandas()
+    plans = view.table("plans").to_pandas()
     chosen = physics_pairs(plans, pairs)
     ok = plans[(plans.status == "ok") & plans.pair.isin(chosen)]
     return [(obj, list(g.pair)) for obj, g in ok.groupby("object", sort=False)]
 
 
-def physics_object(run_dir: Path, obj_name: str, pairs: list[str]) -> list[dict[str, Any]]:
+def physics_object(view: RunView, obj_name: str, pairs: list[str]) -> list[dict[str, Any]]:
     """``physics_check`` rows of one object's plans for ``pairs``: the object decomposed once,
     each plan simulated in the paper's four directions beside the model's forces."""
     from tipforge import physics
-    from tipforge.catalog import load_catalog
-    from tipforge.runs import read_manifest
 
-    manifest = read_manifest(run_dir)
-    catalog = load_catalog(manifest["catalogs"]["benchmark"]["path"])
-    mesh = build_mesh(catalog[obj_name])
-    designs = store.load_designs(Path(run_dir) / "fingertips.parquet")
-    plans = read_evaluated(run_dir, "plans").to_pandas()
-    stab = read_evaluated(run_dir, "stability").to_pandas()
-    recorded = manifest.get("parameters", {}).get("evaluate", {}).get("stability")
-    sp = StabilityParams(**recorded) if isinstance(recorded, dict) else StabilityParams()
+    mesh = view.mesh(obj_name)
+    plans = view.table("plans").to_pandas()
+    stab = view.table("stability").to_pandas()
     parts = physics.object_parts(mesh)
     rows: list[dict[str, Any]] = []
     for pair in pairs:
         plan = plans[(plans.object == obj_name) & (plans.pair == pair)].iloc[0].to_dict()
         model = stab[(stab.object == obj_name) & (stab.pair == pair)].set_index(
             "direction").break_force.to_dict()
-        rows += physics.check_rows(mesh, obj_name, plan, designs, model, sp, parts=parts)
+        rows += physics.check_rows(mesh, obj_name, plan, view.designs, model,
+                                   view.stability_params, parts=parts)
     return rows

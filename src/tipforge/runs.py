@@ -36,9 +36,9 @@ import numpy as np
 
 from tipforge.atomic import write_text
 from tipforge.errors import StoreError
+from tipforge.manifest import STATUSES, Manifest
 
 MANIFEST = "manifest.json"
-STATUSES = ("running", "completed", "failed", "interrupted")
 #: Longest run identifier: it names a directory (file systems allow 255 bytes per name).
 MAX_RUN_ID = 64
 
@@ -149,6 +149,13 @@ def read_manifest(run_dir: str | Path, settle: bool = True) -> dict[str, Any]:
         except OSError:
             pass  # a read-only run root: report it as interrupted all the same
     return result
+
+
+def load_manifest(run_dir: str | Path, settle: bool = True) -> Manifest:
+    """The run's manifest as typed values (:class:`tipforge.manifest.Manifest`), read by
+    :func:`read_manifest`."""
+    return Manifest.from_mapping(read_manifest(run_dir, settle),
+                                 str(Path(run_dir) / MANIFEST))
 
 
 def interrupted(manifest: Mapping[str, Any], message: str) -> dict[str, Any]:
