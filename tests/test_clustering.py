@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
+from tipforge import branch_and_bound
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.clustering import (
     ClusteringError,
@@ -79,11 +80,9 @@ def smallest_in_class_difference(g: np.ndarray, start: int) -> np.ndarray:
 def test_class_size_bound_is_below_the_smallest_in_class_difference(monkeypatch, exact_areas):
     """The class-size bound's G, exact (subset enumeration) or recursive (suffixes longer than
     EXACT_SUBSET_AREAS), is a convex lower bound of the true smallest Γ per size."""
-    import tipforge.clustering as clustering
-
-    monkeypatch.setattr(clustering, "EXACT_SUBSET_AREAS", exact_areas)
+    monkeypatch.setattr(branch_and_bound, "EXACT_SUBSET_AREAS", exact_areas)
     g = uniform(9, 7)
-    increments = clustering._size_increments(g)
+    increments = branch_and_bound.size_increments(g)
     for start in range(len(g)):
         inc = increments[start]
         hull = np.concatenate([[0.0], np.cumsum(inc)])
@@ -97,9 +96,7 @@ def test_class_size_bound_is_below_the_smallest_in_class_difference(monkeypatch,
 
 @pytest.mark.parametrize("exact_areas", [20, 2])
 def test_exact_with_recursive_size_bound_equals_brute_force(monkeypatch, exact_areas):
-    import tipforge.clustering as clustering
-
-    monkeypatch.setattr(clustering, "EXACT_SUBSET_AREAS", exact_areas)
+    monkeypatch.setattr(branch_and_bound, "EXACT_SUBSET_AREAS", exact_areas)
     for seed, (n, k) in enumerate([(9, 3), (10, 4), (10, 2)]):
         g = uniform(n, 40 + seed)
         r = cluster(g, k)
