@@ -81,7 +81,7 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
     reached = provenance.reach(provenance.function_modules(fn))
     assert "tipforge.planner" in reached and "tipforge.stability" in reached
     assert not {"reports.summary", "reports.build", "tipforge.clustering",
-                "tipforge.designing"} & set(reached)
+                "tipforge.branch_and_bound", "tipforge.designing"} & set(reached)
     before = provenance.code_digest(fn)
     real = provenance.module_file
 
