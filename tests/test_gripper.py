@@ -5,14 +5,13 @@ import pytest
 import trimesh
 
 from tipforge.catalog import load_catalog
+from tipforge.collision import ObjectDistance, boxes_free
 from tipforge.contact import TipShape
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import flat
 from tipforge.gripper import (
     GripperError,
     GripperSpec,
-    ObjectDistance,
-    boxes_free,
     collision_free,
     grasp_frame,
     load_gripper,
@@ -189,7 +188,7 @@ def test_the_verdict_does_not_depend_on_resolving_the_clearance(name):
 
 def test_probe_points_inside_a_box_are_collisions_the_cells_confirm():
     """The probe filter is sound: every box it rejects, the certified cells reject too."""
-    from tipforge.gripper import probes_inside
+    from tipforge.collision import probes_inside
 
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
     obj = ObjectDistance(RayScene(mesh), True)

@@ -10,7 +10,8 @@ import pytest
 import trimesh
 
 from tipforge import planner as P
-from tipforge.candidates import extract_areas, level_lines, pointing_grid
+from tipforge.candidate_areas import extract_areas
+from tipforge.candidates import level_lines, pointing_grid
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.clustering import cluster
 from tipforge.contact import TipShape, difference_matrix, extract_area
@@ -399,7 +400,8 @@ def test_the_paper_mode_misses_the_bowl(tips):
 def test_a_grasp_with_the_palm_through_the_object_is_refused(tips):
     """A tall block grasped across near its middle with the fingers pointing along its length:
     the palm would be inside the block, so the check refuses it; the planner finds another."""
-    from tipforge.gripper import ObjectDistance, collision_free
+    from tipforge.collision import ObjectDistance
+    from tipforge.gripper import collision_free
 
     block = trimesh.creation.box(extents=[0.03, 0.03, 0.2])
     spec = GripperSpec()
@@ -501,7 +503,7 @@ def test_every_shared_mesh_that_fits_gets_a_collision_free_grasp(pipeline_tips, 
 def test_a_scan_with_a_hole(tips):
     """On a mesh that is not closed the check certifies that no triangle lies inside a body: a
     finger may pass through the hole (as through a real object's opening), not through a face."""
-    from tipforge.gripper import ObjectDistance, boxes_free
+    from tipforge.collision import ObjectDistance, boxes_free
     from tipforge.rays import RayScene
 
     box = trimesh.creation.box(extents=[0.06, 0.06, 0.06])

@@ -9,7 +9,7 @@ candidate without a gripper). Three methods give it:
 
 - :func:`score_reference`: Algorithm 2 as written, :func:`tipforge.contact.extract_area` and
   :func:`tipforge.contact.difference` per candidate, every candidate tested;
-- :func:`score_exact`: the same candidates extracted at once (:mod:`tipforge.candidates`),
+- :func:`score_exact`: the same candidates extracted at once (:mod:`tipforge.candidate_areas`),
   pruned exactly (a candidate whose lower bound, from a subset of its points, cannot beat the
   best accepted one is skipped) and tested lazily in objective order; the same best;
 - :func:`score_screened`: every candidate ranked by a screening γ (the nearest target point's z
@@ -28,7 +28,8 @@ from functools import cached_property, partial
 import numpy as np
 from scipy.spatial import cKDTree
 
-from tipforge.candidates import CandidateAreas, Level, ScreenTables, extract_areas
+from tipforge.candidate_areas import CandidateAreas, ScreenTables, extract_areas
+from tipforge.candidates import Level
 from tipforge.checks import FloatArray
 from tipforge.contact import DifferenceTarget, HeightTable, TipShape, difference, extract_area
 from tipforge.errors import ContactAreaError, GeometryError

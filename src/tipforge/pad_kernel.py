@@ -140,6 +140,86 @@ def _root(knots: FloatArray, weights: FloatArray, force: float) -> float:  # pra
 ROOT_ITERATIONS = 64
 
 
+@njit(cache=True, inline="always")
+def _opening_knots(geo: FloatArray, ok: np.ndarray, k: FloatArray, s: FloatArray,
+                   area: FloatArray, core: float, knots: FloatArray,
+                   weights: FloatArray) -> int:  # pragma: no cover - compiled
+    """The gripper's opening (pads.Opening): writes the knots of its piecewise-linear load and
+    their weights into ``knots``, ``weights`` (4E,) and returns how many. ``geo`` (2, E, 9) and
+    ``ok`` (2, E) are the elements' meeting (:func:`_meet`), ``k``, ``s``, ``area`` (2,) the
+    pads'."""
+    m = 0
+    for p in range(2):
+        w = k[p] * area[p] / 2.0
+        for i in range(geo.shape[1]):
+            if ok[p, i]:
+                knots[m], weights[m] = geo[p, i, 0], w
+                knots[m + 1], weights[m + 1] = geo[p, i, 0] - s[p], (core - 1.0) * w
+                m += 2
+    return m
+
+
+@njit(cache=True, inline="always")
+def _retraction(ks: FloatArray, ws: FloatArray, grip_force: float, geo: FloatArray,
+                ok: np.ndarray, k: FloatArray, kt: FloatArray, s: FloatArray, area: FloatArray,
+                mu: float, core: float) -> tuple[float, bool]:  # pragma: no cover - compiled
+    """The pads' retraction r at which the gripper holds ``grip_force``, friction's axial part
+    included (stability.wrench_reference), and whether the pads meet the object at all (else r
+    is 0). ``ks``, ``ws``: the opening's knots (:func:`_opening_knots`); the rest as there, with
+    ``kt`` (2,) and the grasp's ``mu``."""
+    r = _root(ks, ws, grip_force)
+    held = np.isfinite(r)
+    if not held:
+        r = 0.0
+    for _ in range(2):
+        extra = 0.0
+        for p in range(2):
+            for i in range(geo.shape[1]):
+                if ok[p, i]:
+                    _, _, fz, _, load = _element(geo[p, i], r, k[p], kt[p], s[p], area[p], mu,
+                                                 core)
+                    extra += fz - load
+        r2 = _root(ks, ws, grip_force - extra / 2.0)
+        if np.isfinite(r2):
+            r = r2
+    return r, held
+
+
+@njit(cache=True, inline="always")
+def _add_wrench(geo: FloatArray, ok: np.ndarray, r: float, frames: FloatArray,
+                centres: FloatArray, tips: FloatArray, com: FloatArray, x: FloatArray,
+                k: FloatArray, kt: FloatArray, s: FloatArray, area: FloatArray, mu: float,
+                core: float, force: FloatArray, torque: FloatArray,
+                loads: FloatArray) -> None:  # pragma: no cover - compiled
+    """Adds the elements' forces (world) into ``force`` (3,), their torques about the moved
+    centre of mass into ``torque`` (3,) and each pad's pressure load into ``loads`` (2,), at
+    pose ``x`` (6,) with the pads retracted by ``r``; one grasp's ``frames`` (2, 3, 3),
+    ``centres`` (2, 3), ``tips`` (2, E, 3), ``com`` (3,), the rest as :func:`_retraction`."""
+    cx, cy, cz = com[0] + x[0], com[1] + x[1], com[2] + x[2]
+    for p in range(2):
+        f = frames[p]
+        c = centres[p]
+        for i in range(geo.shape[1]):
+            if not ok[p, i]:
+                continue
+            fx, fy, fz, _, load = _element(geo[p, i], r, k[p], kt[p], s[p], area[p], mu, core)
+            loads[p] += load
+            fw0 = f[0, 0] * fx + f[0, 1] * fy + f[0, 2] * fz
+            fw1 = f[1, 0] * fx + f[1, 1] * fy + f[1, 2] * fz
+            fw2 = f[2, 0] * fx + f[2, 1] * fy + f[2, 2] * fz
+            pz = geo[p, i, 1]
+            px, py = tips[p, i, 0], tips[p, i, 1]
+            ax = c[0] + f[0, 0] * px + f[0, 1] * py + f[0, 2] * pz - cx
+            ay = c[1] + f[1, 0] * px + f[1, 1] * py + f[1, 2] * pz - cy
+            az = c[2] + f[2, 0] * px + f[2, 1] * py + f[2, 2] * pz - cz
+            force[0] += fw0
+            force[1] += fw1
+            force[2] += fw2
+            torque[0] += ay * fw2 - az * fw1
+            torque[1] += az * fw0 - ax * fw2
+            torque[2] += ax * fw1 - ay * fw0
+
+
 @njit(cache=True, nogil=True)
 def wrench_kernel(x: FloatArray, gid: np.ndarray, length: float, com: FloatArray,
                   frames: FloatArray, centres: FloatArray, tips: FloatArray,
@@ -171,55 +251,12 @@ def wrench_kernel(x: FloatArray, gid: np.ndarray, length: float, com: FloatArray
                 ok[p, i] = _meet(q, t, tips[g, p, i], anchors[g, p, i], table, offset[g, p],
                                  nx[g, p], ny[g, p], origin[g, p, 0], origin[g, p, 1], cell,
                                  cos_min, slope_min, geo[p, i])
-        # the gripper's opening (pads.Opening): the knots of its piecewise-linear load
-        m = 0
-        for p in range(2):
-            w = k[g, p] * area[g, p] / 2.0
-            for i in range(e):
-                if ok[p, i]:
-                    knots[m], weights[m] = geo[p, i, 0], w
-                    knots[m + 1], weights[m + 1] = geo[p, i, 0] - s[g, p], (core - 1.0) * w
-                    m += 2
-        ks, ws = knots[:m], weights[:m]
-        r = _root(ks, ws, grip_force)
-        held[b] = np.isfinite(r)
-        if not held[b]:
-            r = 0.0
-        for _ in range(2):  # friction's axial part (stability.wrench_reference)
-            extra = 0.0
-            for p in range(2):
-                for i in range(e):
-                    if ok[p, i]:
-                        _, _, fz, _, load = _element(geo[p, i], r, k[g, p], kt[g, p], s[g, p],
-                                                     area[g, p], mu[g], core)
-                        extra += fz - load
-            r2 = _root(ks, ws, grip_force - extra / 2.0)
-            if np.isfinite(r2):
-                r = r2
-        cx, cy, cz = com[g, 0] + x[b, 0], com[g, 1] + x[b, 1], com[g, 2] + x[b, 2]
-        for p in range(2):
-            f = frames[g, p]
-            c = centres[g, p]
-            for i in range(e):
-                if not ok[p, i]:
-                    continue
-                fx, fy, fz, _, load = _element(geo[p, i], r, k[g, p], kt[g, p], s[g, p],
-                                               area[g, p], mu[g], core)
-                loads[b, p] += load
-                fw0 = f[0, 0] * fx + f[0, 1] * fy + f[0, 2] * fz
-                fw1 = f[1, 0] * fx + f[1, 1] * fy + f[1, 2] * fz
-                fw2 = f[2, 0] * fx + f[2, 1] * fy + f[2, 2] * fz
-                pz = geo[p, i, 1]
-                px, py = tips[g, p, i, 0], tips[g, p, i, 1]
-                ax = c[0] + f[0, 0] * px + f[0, 1] * py + f[0, 2] * pz - cx
-                ay = c[1] + f[1, 0] * px + f[1, 1] * py + f[1, 2] * pz - cy
-                az = c[2] + f[2, 0] * px + f[2, 1] * py + f[2, 2] * pz - cz
-                force[b, 0] += fw0
-                force[b, 1] += fw1
-                force[b, 2] += fw2
-                torque[b, 0] += ay * fw2 - az * fw1
-                torque[b, 1] += az * fw0 - ax * fw2
-                torque[b, 2] += ax * fw1 - ay * fw0
+        m = _opening_knots(geo, ok, k[g], s[g], area[g], core, knots, weights)
+        r, reached = _retraction(knots[:m], weights[:m], grip_force, geo, ok, k[g], kt[g], s[g],
+                                 area[g], mu[g], core)
+        held[b] = reached
+        _add_wrench(geo, ok, r, frames[g], centres[g], tips[g], com[g], x[b], k[g], kt[g], s[g],
+                    area[g], mu[g], core, force[b], torque[b], loads[b])
     return force, torque, loads, held
 
 

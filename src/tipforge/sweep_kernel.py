@@ -1,9 +1,10 @@
 """The sweep of a level's contact areas over its pointings, compiled: for every contact and
 pointing, which of the contact's neighbours lie in the pad's box, how many, and (screening) the
-sum of their squared z-differences to each fingertip's height table (:func:`tipforge.candidates.
-extract_areas`, whose numpy loop is the reference: the same arithmetic, equal to rounding,
-tests/test_planner.py). A level of a 16 k-face scan sweeps some 300 000 stored points over 16
-pointings; numpy passes over them a dozen times per pointing, this once.
+sum of their squared z-differences to each fingertip's height table
+(:func:`tipforge.candidate_areas.extract_areas`, whose numpy loop is the reference: the same
+arithmetic, equal to rounding, tests/test_planner.py). A level of a 16 k-face scan sweeps some
+300 000 stored points over 16 pointings; numpy passes over them a dozen times per pointing, this
+once.
 """
 
 from __future__ import annotations
