@@ -30,10 +30,11 @@ from tipforge.candidates import (
     solid_pairs,
 )
 from tipforge.checks import FloatArray
+from tipforge.collision import ObjectDistance
 from tipforge.contact import SCREEN_VOXEL, DifferenceTarget, HeightTable
 from tipforge.fingertip import Design
 from tipforge.grasp import Centre, Grasp
-from tipforge.gripper import ObjectDistance, collision_free
+from tipforge.gripper import collision_free
 from tipforge.matching import Fingertip, Matching
 from tipforge.planner_params import PlannerError, PlannerParams
 from tipforge.rays import RayScene

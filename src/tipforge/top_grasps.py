@@ -68,7 +68,7 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
                 if len(chosen) == k:
                     break
     # the search certified the verdicts; the returned grasps get their clearance resolved (the
-    # same verdict by construction: tipforge.gripper, "One verdict")
+    # same verdict by construction: tipforge.collision, "One verdict")
     return tuple(sorted(with_clearance(scene, [pool[i] for i in chosen]),
                         key=lambda g: g.objective))
 
