@@ -131,15 +131,17 @@ def check(run: Path, label: str) -> dict:
     import pandas as pd
 
     from tipforge import evaluation, physics
+    from tipforge.runview import RunView
 
     rows, t0 = [], time.perf_counter()
-    jobs = evaluation.physics_jobs(run)
+    view = RunView.load(run)
+    jobs = evaluation.physics_jobs(view)
     for obj, pairs in jobs:
-        rows += evaluation.physics_object(run, obj, pairs)
+        rows += evaluation.physics_object(view, obj, pairs)
     seconds = time.perf_counter() - t0
     df = pd.DataFrame(rows)
     again = pd.DataFrame([r for obj, pairs in jobs[:2]
-                          for r in evaluation.physics_object(run, obj, pairs)])
+                          for r in evaluation.physics_object(RunView.load(run), obj, pairs)])
     same = bool(np.array_equal(df.mujoco_force.to_numpy()[:len(again)],
                                again.mujoco_force.to_numpy()))
     a = physics.agreement(df)

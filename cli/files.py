@@ -43,6 +43,7 @@ def export(
     """Write printable fingertip solids (STL and 3MF, millimetres) of RUN_DIR's designs."""
     with command():
         from tipforge import designing, store
+        from tipforge.printing import write_printables
 
         path = run_dir / "fingertips.parquet"
         if not path.is_file():
@@ -51,9 +52,10 @@ def export(
         if not above.is_dir():
             raise TipforgeError(f"export --out {out}: expected a directory, but {above} is a "
                                 f"file")
+        fingertips = store.read_table_at(path, "fingertips")
         for name in fingertip or store.fingertip_names(path):
-            row = designing.stored_fingertip(path, name)
-            for f in designing.export_printables(out, name, store.design_from_row(row)):
+            design = designing.fingertip_design(fingertips, name, str(path))
+            for f in write_printables(out, name, design):
                 typer.echo(f"fingertip {name}: {f}")
 
 

@@ -15,47 +15,50 @@ from flows.stage import recorded_steps, report
 from tasks import design as t
 from tasks import persist
 from tasks import report as r
-from tipforge import designing
+from tipforge import designing, store
 from tipforge.catalog import shipped_catalog
 from tipforge.run_config import RunConfig, run_config
 
 
 def design_steps(run: Path, training: str, params: designing.DesignParams) -> dict[str, Path]:
-    """The design stage's tasks, wired: returns the paths of the tables it wrote."""
+    """The design stage's tasks, wired, each passing tables to the next; the stage's tables
+    are written once, when it ends: returns their paths."""
     objects = t.training_objects.submit(training, params).result()
     # the areas and clusterings do not depend on K or the hops: one K sweep computes them once
     upstream = params.upstream()
     areas = {t.contact_areas.submit(obj, upstream): obj.name for obj in objects}
     for done, fut in enumerate(as_completed(list(areas)), start=1):
         progress.step("contact areas", done, len(areas), areas[fut])
-    areas_path, n = persist.merge_areas.submit(run, [f.result() for f in areas]).result()
+    area_table = t.merge_areas.submit([f.result() for f in areas]).result()
+    n = area_table.num_rows
 
-    blocks = [t.difference_block.submit(areas_path, a, b)
+    blocks = [t.difference_block.submit(area_table, a, b)
               for a, b in designing.difference_blocks(n)]
-    differences_path = persist.merge_differences.submit(run, [b.result() for b in blocks],
-                                                        n).result()
+    differences = t.merge_differences.submit([b.result() for b in blocks], n).result()
     progress.step("difference matrix", 1, 1, f"{n} × {n}")
 
-    clusterings = [t.cluster.submit(differences_path, n, kk, upstream)
+    clusterings = [t.cluster.submit(differences, n, kk, upstream)
                    for kk in designing.k_range(n, params)]
     for done, _ in enumerate(as_completed(clusterings), start=1):
         progress.step("clustering", done, len(clusterings))
-    chosen = t.primitives.submit(areas_path, differences_path, [c.result() for c in clusterings],
+    chosen = t.primitives.submit(area_table, differences, [c.result() for c in clusterings],
                                  params).result()
-    paths, prims = persist.write_primitives.submit(run, chosen).result()
 
-    tips = [t.design_fingertip.submit(areas_path, paths["primitives"], c, params)
-            for c in prims] + [t.flat_fingertip.submit(params)]
+    tips = [t.design_fingertip.submit(area_table, chosen["primitives"], c, params)
+            for c in designing.primitives(chosen["primitives"])] + [t.flat_fingertip.submit(params)]
     for done, _ in enumerate(as_completed(tips), start=1):
         progress.step("fingertips", done, len(tips))
-    tables, names = persist.merge_fingertips.submit(run, [f.result() for f in tips]).result()
-    paths.update(tables)
-    exports = [persist.export_fingertip.submit(run, name, paths["fingertips"]) for name in names]
+    designed = t.merge_fingertips.submit([f.result() for f in tips]).result()
+    paths = persist.write_tables.submit(run, {"contact_areas": area_table,
+                                              "differences": differences, **chosen,
+                                              **designed}).result()
+    exports = [persist.export_fingertip.submit(run, name, d)
+               for name, d in store.designs_of(designed["fingertips"]).items()]
     wait(exports)
     for fut in exports:
         fut.result()
     r.design_summary.submit(run).result()
-    return {"contact_areas": areas_path, "differences": differences_path, **paths}
+    return paths
 
 
 def run_design(run: Path, config: RunConfig, final: bool) -> dict[str, Path]:

@@ -29,11 +29,11 @@ from tipforge.run_config import RunConfig, merged, run_config
 def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
                    ) -> dict[str, Any]:
     """The evaluate stage's tasks, wired: returns the evaluation's summary."""
-    fingertips = run / "fingertips.parquet"
-    name, jobs = t.jobs.submit(benchmark, fingertips, params).result()
-    # one task per object: its mesh built and the designs read once for all its pairs, and a
-    # few task runs for the API to record instead of one per plan
-    futures = {t.plan_object.submit(fingertips, obj, pairs, params, run_id=run.name):
+    designs = persist.read_designs.submit(run).result()
+    name, jobs = t.jobs.submit(benchmark, list(designs), params).result()
+    # one task per object: its mesh built once for all its pairs, and a few task runs for the
+    # API to record instead of one per plan
+    futures = {t.plan_object.submit(designs, obj, pairs, params, run_id=run.name):
                (obj, pairs) for obj, pairs in evaluation.object_jobs(jobs)}
     done = 0
     for fut in as_completed(list(futures)):

@@ -12,8 +12,10 @@ import pyarrow as pa
 from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge import designing, evaluation, plan_parts, runs, store
+from tipforge import evaluation, plan_parts, runs, store
 from tipforge.errors import TipforgeError
+from tipforge.fingertip import Design
+from tipforge.printing import write_printables
 
 #: Two retries a second apart ride out a brief file-system hiccup; a real failure still fails
 #: within seconds.
@@ -59,41 +61,17 @@ def record_timing(run_dir: Path, name: str, seconds: float) -> dict[str, Any]:
     return runs.record_timing(run_dir, name, seconds)
 
 
-@task(name="write-primitives", **IO)
-def write_primitives(run_dir: Path, tables: dict[str, pa.Table]) -> tuple[dict[str, Path],
-                                                                           list[int]]:
-    """The ``elbow`` and ``primitives`` tables, and the primitives' numbers."""
-    paths = {name: store.write_table(run_dir, name, t) for name, t in tables.items()}
-    return paths, designing.primitives(paths["primitives"])
-
-
-@task(name="merge-areas", **IO)
-def merge_areas(run_dir: Path, tables: list[pa.Table]) -> tuple[Path, int]:
-    """The per-object contact areas as the run's ``contact_areas`` table, and their number."""
-    merged = designing.merge_area_tables(tables)
-    return store.write_table(run_dir, "contact_areas", merged), merged.num_rows
-
-
-@task(name="merge-differences", **IO)
-def merge_differences(run_dir: Path, blocks: list[pa.Table], n: int) -> Path:
-    """The difference blocks as the run's ``differences`` table."""
-    return store.write_table(run_dir, "differences", designing.merge_difference_blocks(blocks, n))
-
-
-@task(name="merge-fingertips", **IO)
-def merge_fingertips(run_dir: Path, parts: list[dict[str, list[dict[str, Any]]]]
-                     ) -> tuple[dict[str, Path], list[str]]:
-    """The designs as the run's ``fingertips`` and ``design_residuals`` tables, and the
-    fingertips' names."""
-    paths = {name: store.write_table(run_dir, name, t)
-             for name, t in designing.merge_rows(parts).items()}
-    return paths, store.fingertip_names(paths["fingertips"])
-
-
 @task(name="export-fingertip", task_run_name="export-fingertip-{name}", **IO)
-def export_fingertip(run_dir: Path, name: str, fingertips_path: Path) -> list[Path]:
-    """The printable STL and 3MF of one fingertip."""
-    return designing.export_fingertip(run_dir, designing.stored_fingertip(fingertips_path, name))
+def export_fingertip(run_dir: Path, name: str, design: Design) -> list[Path]:
+    """The printable STL and 3MF of one fingertip (``run_dir/fingertips/``)."""
+    return write_printables(Path(run_dir) / "fingertips", name, design)
+
+
+@task(name="read-designs", **IO)
+def read_designs(run_dir: Path) -> dict[str, Design]:
+    """The run's fingertip designs by name (its ``fingertips`` table), read once for the
+    evaluation."""
+    return store.load_designs(Path(run_dir) / "fingertips.parquet")
 
 
 @task(name="write-plan", task_run_name="write-plan-{obj.name}-{pair[0]}-{pair[1]}", **IO)

@@ -396,7 +396,7 @@ def test_plan_task_is_the_stage(pipeline_run: PipelineRun):
 
     obj = load_catalog(pipeline_run.benchmark).objects[1]
     params = evaluation.evaluate_params(iterations=5, robustness_samples=2)
-    tips = pipeline_run.run_dir / "fingertips.parquet"
+    tips = store.load_designs(pipeline_run.run_dir / "fingertips.parquet")
     pairs = [("I", "II"), ("flat", "flat")]
     via_task = plan_object.fn(tips, obj, pairs, params, run_id="x")
     assert [o.pair for o in via_task] == pairs

@@ -280,7 +280,8 @@ def test_an_object_wider_than_the_gripper_is_not_planned(tmp_path):
                    "    shape: {type: box, extents: [0.15, 0.2, 0.3]}\n")
     obj = load_catalog(cat).objects[0]
     ev = evaluation.evaluate_params(pairs=["flat-flat"])
-    tables = evaluation.plan_tables(tmp_path / "fingertips.parquet", obj, ("flat", "flat"), ev)
+    tables = evaluation.plan_tables(store.load_designs(tmp_path / "fingertips.parquet"), obj,
+                                    ("flat", "flat"), ev)
     (row,) = tables["plans"].to_pylist()
     assert row["status"] == "too large" and not row["feasible"]
     assert "at least 150.0 mm > 97.7 mm" in row["message"]

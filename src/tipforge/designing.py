@@ -1,12 +1,12 @@
 """The design stage (Sections III-IV): training catalog → contact areas → difference matrix →
-contact primitives (one clustering per K, the elbow) → one fingertip per primitive → printable
-solids, each step a function from stored tables to tables, so a Prefect task is one call."""
+contact primitives (one clustering per K, the elbow) → one fingertip per primitive, each step a
+function from tables (values) to tables, so a Prefect task is one call and nothing here reads
+or writes a file (the run's tables and printable solids are written above, by the flows)."""
 
 from __future__ import annotations
 
 import itertools
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,7 +21,6 @@ from tipforge.contact import TipShape, difference_pairs
 from tipforge.defaults import BASIN_HOPS, DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, flat, least_squares
-from tipforge.printing import export_3mf, export_stl, solid
 from tipforge.training import object_areas
 
 
@@ -130,9 +129,10 @@ def difference_blocks(n: int, pairs_per_block: int = DIFFERENCE_BLOCK_PAIRS
     return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
 
 
-def difference_block(areas_path: Path, start: int, stop: int) -> pa.Table:
-    """γ (eq. 3) of every pair (i, j > i) with i in [start, stop), as (i, j, gamma) rows."""
-    areas = store.areas_from_table(store.read_table_at(areas_path, "contact_areas"))
+def difference_block(areas_table: pa.Table, start: int, stop: int) -> pa.Table:
+    """γ (eq. 3) of every pair (i, j > i) of a ``contact_areas`` table with i in
+    [start, stop), as (i, j, gamma) rows."""
+    areas = store.areas_from_table(areas_table)
     n = len(areas)
     i, j = np.triu_indices(n, k=1)
     keep = (i >= start) & (i < stop)
@@ -151,9 +151,6 @@ def merge_difference_blocks(blocks: list[pa.Table], n: int) -> pa.Table:
     return store.differences_table(gamma)
 
 
-def _gamma(differences_path: Path, n: int) -> np.ndarray:
-    return store.gamma_from_table(store.read_table_at(differences_path, "differences"),
-                                  n)
 
 
 def k_range(n: int, params: DesignParams) -> list[int]:
@@ -164,18 +161,19 @@ def k_range(n: int, params: DesignParams) -> list[int]:
     return list(range(1, min(max(params.k_max, params.k or 0), n) + 1))
 
 
-def cluster_for_k(differences_path: Path, n: int, k: int, params: DesignParams) -> Clustering:
-    """The clustering of the N stored areas into K primitives (Section III-B)."""
-    return cluster(_gamma(differences_path, n), k, method=params.clustering, rng=params.seed)
+def cluster_for_k(differences: pa.Table, n: int, k: int, params: DesignParams) -> Clustering:
+    """The clustering of N areas into K primitives (Section III-B) from their ``differences``
+    table."""
+    return cluster(store.gamma_from_table(differences, n), k, method=params.clustering,
+                   rng=params.seed)
 
 
-def primitive_tables(areas_path: Path, differences_path: Path,
+def primitive_tables(areas_table: pa.Table, differences: pa.Table,
                      clusterings: list[Clustering], params: DesignParams) -> dict[str, pa.Table]:
     """The elbow of W(K) over the clusterings and the chosen assignment → the ``elbow`` and
     ``primitives`` tables."""
-    ids = store.read_table_at(areas_path, "contact_areas").column(
-        "area_id").to_pylist()
-    result = elbow_of(_gamma(differences_path, len(ids)), clusterings)
+    ids = areas_table.column("area_id").to_pylist()
+    result = elbow_of(store.gamma_from_table(differences, len(ids)), clusterings)
     if params.k is not None:
         result = type(result)(ks=result.ks, w=result.w, clusterings=result.clusterings,
                               chosen=params.k)
@@ -183,20 +181,18 @@ def primitive_tables(areas_path: Path, differences_path: Path,
             "primitives": store.primitives_table(ids, result.best.labels, result.chosen)}
 
 
-def primitives(primitives_path: Path) -> list[int]:
-    """The primitives of a stored assignment, in order."""
-    return sorted(set(store.read_table_at(primitives_path, "primitives").column(
-        "primitive").to_pylist()))
+def primitives(primitives_table: pa.Table) -> list[int]:
+    """The primitives of an assignment (a ``primitives`` table), in order."""
+    return sorted(set(primitives_table.column("primitive").to_pylist()))
 
 
-def design_primitive(areas_path: Path, primitives_path: Path, primitive: int,
+def design_primitive(areas_table: pa.Table, primitives_table: pa.Table, primitive: int,
                      params: DesignParams) -> dict[str, list[dict[str, Any]]]:
     """The SQP fingertip of one primitive (eq. 8-10) and its residuals beside those of the
     bounded least-squares fit and the flat tip on the same member areas → ``fingertips`` and
     ``design_residuals`` rows."""
-    areas = store.areas_from_table(store.read_table_at(areas_path, "contact_areas"))
-    prim = store.read_table_at(primitives_path, "primitives").column(
-        "primitive").to_pylist()
+    areas = store.areas_from_table(areas_table)
+    prim = primitives_table.column("primitive").to_pylist()
     members = [a for a, p in zip(areas, prim, strict=True) if p == primitive]
     if not members:
         raise TipforgeError(f"primitive {primitive} has no member contact areas")
@@ -229,30 +225,16 @@ def merge_rows(parts: list[dict[str, list[dict[str, Any]]]]) -> dict[str, pa.Tab
             for name in names}
 
 
-def stored_fingertip(fingertips_path: Path, name: str) -> dict[str, Any]:
-    """One row of a ``fingertips`` table by fingertip name."""
-    rows = store.read_table_at(fingertips_path, "fingertips").to_pylist()
+def fingertip_design(fingertips: pa.Table, name: str, source: str = "the fingertips table"
+                     ) -> Design:
+    """The design of fingertip ``name`` in a ``fingertips`` table (``source`` names the table
+    in the error where it has none of that name)."""
+    rows = fingertips.to_pylist()
     for row in rows:
         if row["fingertip"] == name:
-            return dict(row)
-    raise TipforgeError(f"no fingertip {name!r} in {str(fingertips_path)!r} (it has "
+            return store.design_from_row(row)
+    raise TipforgeError(f"no fingertip {name!r} in {source!r} (it has "
                         f"{', '.join(r['fingertip'] for r in rows)})")
-
-
-def export_fingertip(run_dir: Path, row: dict[str, Any]) -> list[Path]:
-    """``fingertips/<name>.stl`` and ``.3mf`` of one ``fingertips`` row."""
-    name = row["fingertip"]
-    return export_printables(run_dir, name, store.design_from_row(row))
-
-
-def export_printables(run_dir: Path, name: str, d: Design) -> list[Path]:
-    """``fingertips/<name>.stl`` and ``.3mf`` (millimetres) for the printer."""
-    mesh = solid(d)
-    folder = Path(run_dir) / "fingertips"
-    out = [folder / f"{name}.stl", folder / f"{name}.3mf"]
-    export_stl(mesh, out[0])
-    export_3mf(mesh, out[1], name=f"fingertip {name}")
-    return out
 
 
 def training_objects(catalog: Catalog) -> list[CatalogObject]:

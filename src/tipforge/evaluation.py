@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from traceback import format_exc
 from typing import Any
 
@@ -89,11 +88,10 @@ def plan_seed(obj: CatalogObject, params: EvaluateParams) -> int:
 PLAN_TABLES = ("plans", "plan_points", "stability", "robustness")
 
 
-def plan_tables(fingertips_path: Path, obj: CatalogObject, pair: tuple[str, str],
+def plan_tables(designs: Mapping[str, Design], obj: CatalogObject, pair: tuple[str, str],
                 params: EvaluateParams, run_id: str = "") -> dict[str, pa.Table]:
     """Plan one (object, fingertip pair) with the run's designs: :func:`plan_pair` on the
     object's mesh. A bad object raises a :class:`TipforgeError` naming it."""
-    designs = store.load_designs(fingertips_path)
     try:
         mesh = build_mesh(obj)
     except TipforgeError as exc:
@@ -342,11 +340,12 @@ def object_jobs(jobs: Sequence[tuple[CatalogObject, tuple[str, str]]]
     return list(grouped.values())
 
 
-def evaluation_jobs(benchmark: Catalog, fingertips_path: Path, params: EvaluateParams
+def evaluation_jobs(benchmark: Catalog, fingertips: Sequence[str], params: EvaluateParams
                     ) -> list[tuple[CatalogObject, tuple[str, str]]]:
     """Every (object, pair) to plan: the given pairs or every unordered pair of the designed
-    fingertips, with the flat pair always included as the baseline."""
-    names = store.fingertip_names(fingertips_path)
+    ``fingertips`` (their names, designed ones first, then flat), with the flat pair always
+    included as the baseline."""
+    names = list(fingertips)
     pairs = list(params.pairs) if params.pairs else default_pairs(names)
     for pair in pairs:
         for tip in pair:

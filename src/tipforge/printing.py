@@ -114,3 +114,13 @@ def export_3mf(mesh: Any, path: str | Path, name: str = "fingertip") -> Path:
     scaled = _millimetres(mesh)
     scaled.metadata["name"] = name
     return write_bytes(path, scaled.export(file_type="3mf"))
+
+
+def write_printables(folder: str | Path, name: str, design: Design) -> list[Path]:
+    """``folder/<name>.stl`` and ``.3mf`` (millimetres) of a fingertip's solid, for the
+    printer."""
+    mesh = solid(design)
+    out = [Path(folder) / f"{name}.stl", Path(folder) / f"{name}.3mf"]
+    export_stl(mesh, out[0])
+    export_3mf(mesh, out[1], name=f"fingertip {name}")
+    return out

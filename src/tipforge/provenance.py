@@ -2,7 +2,8 @@
 
 The pipeline reuses finished work when a step's inputs and code are unchanged. "Unchanged" is
 decided here, by value, not by name: a file is its bytes (a catalog object's mesh edited in
-place is new input), a dataclass is its fields, an array is its dtype, shape and bytes, and the
+place is new input), a dataclass is its fields, an array is its dtype, shape and bytes, an Arrow
+table its schema and values (its Arrow IPC stream, which carries both), and the
 code is the source of every module a step reaches through its imports (:func:`reach`): a fix in
 the planner invalidates every plan, which the source of the calling task alone would not notice,
 while an edit of the report's summaries keeps them.
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -164,14 +166,26 @@ def _canonical(value: Any) -> Any:
                               hashlib.sha256(a.tobytes()).hexdigest()]}
     if isinstance(value, np.generic):
         return value.item()
+    if isinstance(value, pa.Table):
+        return {"__table__": _table_digest(value)}
     if isinstance(value, dict):
         return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
     if isinstance(value, (list, tuple)):
         return [_canonical(v) for v in value]
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
-    raise TypeError(f"Expected inputs made of dataclasses, paths, arrays, mappings, sequences "
-                    f"and scalars, got {type(value).__name__}")
+    raise TypeError(f"Expected inputs made of dataclasses, paths, arrays, tables, mappings, "
+                    f"sequences and scalars, got {type(value).__name__}")
+
+
+def _table_digest(table: pa.Table) -> str:
+    """sha256 of an Arrow table's IPC stream: its schema (with metadata) and its values,
+    independent of how its columns are chunked."""
+    sink = pa.BufferOutputStream()
+    combined = table.combine_chunks()
+    with pa.ipc.new_stream(sink, combined.schema) as writer:
+        writer.write_table(combined)
+    return hashlib.sha256(sink.getvalue().to_pybytes()).hexdigest()
 
 
 def input_digest(*values: Any) -> str:

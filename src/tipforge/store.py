@@ -259,10 +259,14 @@ def fingertip_name(primitive: int) -> str:
     return ROMAN[primitive] if primitive < len(ROMAN) else f"F{primitive + 1}"
 
 
+def designs_of(fingertips: pa.Table) -> dict[str, Any]:
+    """The fingertip designs of a ``fingertips`` table by name, in its order."""
+    return {r["fingertip"]: design_from_row(r) for r in fingertips.to_pylist()}
+
+
 def load_designs(fingertips_path: str | Path) -> dict[str, Any]:
-    """The fingertip designs of a ``fingertips`` table by name."""
-    return {r["fingertip"]: design_from_row(r)
-            for r in read_table_at(fingertips_path, "fingertips").to_pylist()}
+    """The fingertip designs of a ``fingertips`` table file by name."""
+    return designs_of(read_table_at(fingertips_path, "fingertips"))
 
 
 def fingertip_names(fingertips_path: str | Path) -> list[str]:
