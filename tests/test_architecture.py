@@ -285,12 +285,11 @@ def test_compare_runs_finds_a_changed_value(tmp_path):
 #: Where the size limits do not hold yet (the rest of the architecture step): each may shrink,
 #: none may grow, and nothing may join.
 OVER_MODULES = {"src/tipforge/candidates.py": 513,
-                "src/tipforge/clustering.py": 699, "src/tipforge/fingertip.py": 681,
+                "src/tipforge/clustering.py": 699,
                 "src/tipforge/gripper.py": 581, "src/tipforge/planner.py": 946}
 OVER_FUNCTIONS = {("src/tipforge/candidates.py", "extract_areas"): 74,
                   ("src/tipforge/clustering.py", "cluster"): 71,
                   ("src/tipforge/clustering.py", "solve_suffix"): 67,
-                  ("src/tipforge/fingertip.py", "design"): 80,
                   ("src/tipforge/gripper.py", "boxes_free"): 84,
                   ("src/tipforge/pad_kernel.py", "wrench_kernel"): 80}
 MAX_MODULE_LINES, MAX_FUNCTION_LINES = 500, 60

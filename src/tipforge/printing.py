@@ -13,7 +13,8 @@ from tipforge import bezier
 from tipforge.atomic import write_bytes
 from tipforge.contact import TipShape
 from tipforge.errors import TipforgeError
-from tipforge.fingertip import MM, Design
+from tipforge.fingertip import Design
+from tipforge.fingertip_sqp import MM
 
 
 class PrintingError(TipforgeError):
