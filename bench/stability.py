@@ -130,8 +130,9 @@ def check(run: Path, label: str) -> dict:
     """The physics check of a run's plans (the physics stage's own computation), twice."""
     import pandas as pd
 
-    from tipforge import evaluation, physics
-    from tipforge.runview import RunView
+    from tipforge import physics
+    from tipforge.app import evaluation
+    from tipforge.app.runview import RunView
 
     rows, t0 = [], time.perf_counter()
     view = RunView.load(run)

@@ -5,7 +5,7 @@ core, and imported by none of them.
 after :func:`cli.session.prefect_environment` has set Prefect's settings (offline, quiet
 console, database inside the project). Whatever a run records (its manifest, its report) the
 flows do, so the command line and a served deployment cannot drift; the command line builds
-the run configuration once (:mod:`tipforge.run_config`: a ``--config`` file, the options given
+the run configuration once (:mod:`tipforge.app.run_config`: a ``--config`` file, the options given
 over it), checks it before any run directory exists, reserves the directory, runs the flow on
 it and prints what it made.
 

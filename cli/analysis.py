@@ -29,9 +29,9 @@ def physics(
     flat pair and the designed pair of lowest median residual), and rebuild its report."""
     with command():
         prefect_environment(verbose)
-        from tipforge import evaluation
-        from tipforge.runs import load_manifest
-        from tipforge.runview import RunView
+        from tipforge.app import evaluation
+        from tipforge.app.runs import load_manifest
+        from tipforge.app.runview import RunView
 
         load_manifest(run_dir)
         view = RunView.load(run_dir)
@@ -82,8 +82,8 @@ def recommend(
         prefect_environment(verbose)
         from reports.summary import recommendation_lines
         from tipforge import coverage, recommendation
-        from tipforge.runs import load_manifest
-        from tipforge.runview import RunView
+        from tipforge.app.runs import load_manifest
+        from tipforge.app.runview import RunView
 
         manifest = load_manifest(run_dir)
         if not (run_dir / "plans.parquet").is_file():

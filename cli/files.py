@@ -22,7 +22,7 @@ def report(
     with command():
         from reports import build_index, build_report
         from reports.build import ForeignIndexError
-        from tipforge.runs import read_manifest
+        from tipforge.app.runs import read_manifest
 
         read_manifest(run_dir)  # a run directory, or a clear error
         path = build_report(run_dir)
@@ -42,7 +42,7 @@ def export(
 ) -> None:
     """Write printable fingertip solids (STL and 3MF, millimetres) of RUN_DIR's designs."""
     with command():
-        from tipforge import designing, store
+        from tipforge.app import designing, store
         from tipforge.printing import write_printables
 
         path = run_dir / "fingertips.parquet"
@@ -93,8 +93,8 @@ def config_show(
     with command():
         import yaml
 
-        from tipforge.run_config import run_config
-        from tipforge.runs import load_manifest
+        from tipforge.app.run_config import run_config
+        from tipforge.app.runs import load_manifest
 
         recorded = load_manifest(run_dir).config
         if recorded is None:
@@ -114,8 +114,8 @@ def config_check(
         import yaml
 
         from cli.stages import checked_design, checked_evaluation
-        from tipforge.evaluation import possible_fingertips
-        from tipforge.run_config import load_run_config
+        from tipforge.app.evaluation import possible_fingertips
+        from tipforge.app.run_config import load_run_config
 
         config = load_run_config(path)
         try:

@@ -1,5 +1,5 @@
 """Options shared by several commands, declared once, and the run configuration a command's
-options describe (:mod:`tipforge.run_config`): a ``--config`` file's values, then every option
+options describe (:mod:`tipforge.app.run_config`): a ``--config`` file's values, then every option
 given on the command line over them."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from typing import Annotated, Any
 
 import typer
 
-from tipforge.run_config import RunConfig, load_run_config, with_options
+from tipforge.app.run_config import RunConfig, load_run_config, with_options
 
 Config = Annotated[Path | None, typer.Option(
     "--config", help="A run configuration (YAML: the whole run in one reviewed file, "

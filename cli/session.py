@@ -89,7 +89,7 @@ def stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
     where = ""
     if run_dir:
         try:
-            from tipforge.runs import record_interrupted
+            from tipforge.app.runs import record_interrupted
 
             record_interrupted(run_dir, f"stopped by {name}")
             where = f" ({run_dir})"
@@ -139,7 +139,7 @@ def check_runner(runner: str, workers: int | None, dask_address: str | None) -> 
 
 
 def reserve(runs_root: str) -> Path:
-    from tipforge.runs import new_run_dir
+    from tipforge.app.runs import new_run_dir
 
     return new_run_dir(runs_root)
 

@@ -50,6 +50,7 @@ from cli.session import (
     run_flow,
 )
 from cli.summaries import print_agreement, print_run, print_sweep
+from tipforge.app.run_config import RunConfig
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.defaults import (
     BASIN_HOPS,
@@ -60,13 +61,12 @@ from tipforge.defaults import (
     SAMPLING_DENSITY,
 )
 from tipforge.errors import TipforgeError
-from tipforge.run_config import RunConfig
 
 
 def checked_design(config: RunConfig) -> RunConfig:
     """``config`` with its training catalog (default: shipped), checked with the design's
     parameters (before any run exists)."""
-    from tipforge import designing
+    from tipforge.app import designing
 
     path = config.training or str(shipped_catalog("training"))
     designing.check_training(load_catalog(path), config.design_params())
@@ -77,7 +77,7 @@ def checked_evaluation(config: RunConfig, fingertips: list[str] | None) -> RunCo
     """``config`` with its benchmark catalog (default: shipped), checked with the evaluation's
     parameters (its gripper file read) and, when the designs exist (``fingertips``), the
     pairs' fingertips (before any run exists)."""
-    from tipforge import evaluation
+    from tipforge.app import evaluation
 
     e = config.evaluate
     path, grip = evaluation.inputs(config.benchmark, e.planner, e.gripper)
@@ -119,7 +119,7 @@ def run(
         check_runner(runner, workers, dask_address)
         if k_sweep is not None:
             return run_sweep(k_sweep, cfg, runs_root, runner, workers, dask_address)
-        from tipforge.evaluation import possible_fingertips
+        from tipforge.app.evaluation import possible_fingertips
 
         if cfg.physics:
             check_physics()
@@ -138,7 +138,7 @@ def run(
         print_run(run_dir)
         if cfg.physics:
             from reports.summary import physics_agreement
-            from tipforge.runview import RunView
+            from tipforge.app.runview import RunView
 
             print_agreement(physics_agreement(RunView.load(run_dir)))
         typer.echo(f"output: {run_dir}")
@@ -150,8 +150,8 @@ def run_sweep(text: str, config: RunConfig, runs_root: str, runner: str, workers
               dask_address: str | None) -> None:
     """``tipforge run --k-sweep``: the configuration checked for every K before any run exists,
     one run directory per K and the sweep's directory reserved, the ``k-sweep`` flow run."""
-    from tipforge.runs import new_run_dir
-    from tipforge.sweep import check_sweep_config, parse_k_sweep, sweep_config
+    from tipforge.app.runs import new_run_dir
+    from tipforge.app.sweep import check_sweep_config, parse_k_sweep, sweep_config
 
     ks = parse_k_sweep(text)
     check_sweep_config(config)
@@ -229,7 +229,7 @@ def evaluate(
     file's evaluate ones, else its run's)."""
     with command():
         prefect_environment(verbose)
-        from tipforge import store
+        from tipforge.app import store
 
         if not (run_dir / "fingertips.parquet").is_file():
             raise TipforgeError(f"{run_dir} has no fingertip designs (fingertips.parquet); "

@@ -9,12 +9,12 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 if TYPE_CHECKING:
-    from tipforge.runview import RunView
+    from tipforge.app.runview import RunView
 
 
 def print_run(run_dir: Path, design: bool = True) -> None:
     from reports.summary import evaluation_summary, recommendation_lines, stability_summary
-    from tipforge.runview import RunView
+    from tipforge.app.runview import RunView
 
     view = RunView.load(run_dir)
     if design:

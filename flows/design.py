@@ -15,9 +15,9 @@ from flows.stage import recorded_steps, report
 from tasks import design as t
 from tasks import persist
 from tasks import report as r
-from tipforge import designing, store
+from tipforge.app import designing, store
+from tipforge.app.run_config import RunConfig, run_config
 from tipforge.catalog import shipped_catalog
-from tipforge.run_config import RunConfig, run_config
 
 
 def design_steps(run: Path, training: str, params: designing.DesignParams) -> dict[str, Path]:
@@ -79,7 +79,7 @@ def run_design(run: Path, config: RunConfig, final: bool) -> dict[str, Path]:
 def design(config: dict[str, Any] | None = None, run_dir: str | None = None,
            runs_root: str = "runs") -> dict[str, Any]:
     """Design fingertips as ``config`` says (a run configuration, the shape of a ``--config``
-    file: :mod:`tipforge.run_config`; its training catalog, default shipped) into ``run_dir``
+    file: :mod:`tipforge.app.run_config`; its training catalog, default shipped) into ``run_dir``
     (default: a new directory under ``runs_root``), record it and build the report."""
     cfg = run_config(config, "the design flow's config")
     run = Path(run_dir) if run_dir else persist.reserve_run.submit(runs_root).result()

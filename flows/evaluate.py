@@ -19,11 +19,11 @@ from flows.stage import recorded_steps, report
 from tasks import evaluate as t
 from tasks import persist
 from tasks import report as r
-from tipforge import evaluation, plan_parts
+from tipforge.app import evaluation, plan_parts
+from tipforge.app.run_config import RunConfig, merged, run_config
 from tipforge.coverage import LoadRule
 from tipforge.defaults import DEFAULT_MOUNTS
 from tipforge.errors import TipforgeError
-from tipforge.run_config import RunConfig, merged, run_config
 
 
 def evaluate_steps(run: Path, benchmark: str, params: evaluation.EvaluateParams
@@ -83,7 +83,7 @@ def evaluate(run_dir: str, config: dict[str, Any] | None = None,
              overrides: dict[str, Any] | None = None) -> State[dict[str, Any]]:
     """Plan and score every (object, pair) of the benchmark with the fingertips of
     ``run_dir`` as ``config`` says (a run configuration, the shape of a ``--config`` file:
-    :mod:`tipforge.run_config`; its benchmark catalog, default shipped, and its evaluate
+    :mod:`tipforge.app.run_config`; its benchmark catalog, default shipped, and its evaluate
     settings) with ``overrides`` over it (any part of that shape: one run's changes to a
     deployment's configuration), record the evaluation and rebuild the report."""
     run = Path(run_dir)

@@ -14,7 +14,7 @@ from flows.evaluate import run_evaluate
 from flows.physics import run_physics
 from flows.stage import report
 from tasks import persist
-from tipforge.run_config import RunConfig, merged, run_config
+from tipforge.app.run_config import RunConfig, merged, run_config
 
 
 @flow(name="pipeline", log_prints=True)
@@ -23,7 +23,7 @@ def pipeline(config: dict[str, Any] | None = None, overrides: dict[str, Any] | N
     """Design fingertips on the training catalog, evaluate them against the flat pair on the
     benchmark catalog, with ``physics`` check the pull test in MuJoCo (the flat pair and the
     designed pair of lowest median residual), and build the report, all as ``config`` says (a
-    run configuration, the shape of a ``--config`` file: :mod:`tipforge.run_config`; None:
+    run configuration, the shape of a ``--config`` file: :mod:`tipforge.app.run_config`; None:
     every default, the shipped catalogs) with ``overrides`` over it (any part of that shape:
     one run's changes to a deployment's configuration), in a new directory under ``runs_root``
     (a path or a ``file://`` URL) or in ``run_dir``."""

@@ -19,7 +19,7 @@ def deployments(cron: str = "0 2 * * *", evaluate_cron: str | None = None,
                 config: dict[str, Any] | None = None, runs_root: str = "runs",
                 evaluate_run_dir: str | None = None) -> list:
     """The two deployments, each with ``config`` (a run configuration's mapping,
-    :mod:`tipforge.run_config`) as its default parameter. ``pipeline`` runs on ``cron``
+    :mod:`tipforge.app.run_config`) as its default parameter. ``pipeline`` runs on ``cron``
     (default 02:00 every night: after a working day's catalog edits, done before the next);
     ``evaluate`` re-plans a run's designs on demand (its ``run_dir`` parameter) or, with
     ``evaluate_run_dir``, on ``evaluate_cron``."""

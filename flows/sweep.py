@@ -14,15 +14,15 @@ from flows import progress
 from flows.pipeline import pipeline_steps
 from tasks import persist
 from tasks import sweep as t
+from tipforge.app.run_config import run_config
+from tipforge.app.sweep import sweep_config
 from tipforge.errors import TipforgeError
-from tipforge.run_config import run_config
-from tipforge.sweep import sweep_config
 
 
 @flow(name="k-sweep", log_prints=True)
 def k_sweep(sweep_dir: str, run_dirs: dict[int, str], config: dict[str, Any] | None = None
             ) -> State[dict[str, Any]]:
-    """The pipeline of ``config`` (a run configuration: :mod:`tipforge.run_config`; its K, pairs
+    """The pipeline of ``config`` (a run configuration: :mod:`tipforge.app.run_config`; its K, pairs
     and physics set by the sweep) with K primitives into ``run_dirs[K]`` for every K, each
     evaluated on the benchmark and recommended, then ``sweep_dir``'s ``sweep`` table and
     ``sweep.html``."""

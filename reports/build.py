@@ -41,10 +41,10 @@ from reports.sections import (
     recommendation,
     stability,
 )
+from tipforge.app.runs import MANIFEST
+from tipforge.app.runview import RunView
 from tipforge.atomic import write_text
 from tipforge.errors import StoreError
-from tipforge.runs import MANIFEST
-from tipforge.runview import RunView
 
 __all__ = ["BUILD_MARK", "ForeignIndexError", "build_index", "build_report"]
 

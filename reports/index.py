@@ -16,10 +16,10 @@ from reports.page import (
     html_table,
     json_for_script,
 )
+from tipforge.app.manifest import Manifest
+from tipforge.app.runview import RunView
 from tipforge.atomic import write_text
 from tipforge.errors import TipforgeError
-from tipforge.manifest import Manifest
-from tipforge.runview import RunView
 
 
 def _headline(run: Path) -> dict[str, Any] | None:

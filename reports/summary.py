@@ -1,6 +1,6 @@
 """Summaries of a run's tables: what the command line prints, the Prefect artifacts show and
 the report's figures draw, computed once so they always agree (medians and means both),
-each from a run's :class:`tipforge.runview.RunView`."""
+each from a run's :class:`tipforge.app.runview.RunView`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from tipforge.runview import RunView
+from tipforge.app.runview import RunView
 from tipforge.stability import PAPER_DIRECTIONS
 
 

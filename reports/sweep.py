@@ -11,7 +11,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 from reports import svg
-from tipforge import store, sweep
+from tipforge.app import store, sweep
 from tipforge.atomic import write_text
 
 

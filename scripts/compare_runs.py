@@ -2,7 +2,7 @@
 
     python scripts/compare_runs.py RUN_A RUN_B
 
-Every Parquet table of the runs (``tipforge.store.SCHEMAS``) is read, its rows sorted by their
+Every Parquet table of the runs (``tipforge.app.store.SCHEMAS``) is read, its rows sorted by their
 keys, and compared value by value, leaving out the columns that say where, when or how fast a
 result was computed rather than what it is (``run_id``, ``seconds``). Prints one line per table
 and exits 0 when every table is identical, 1 otherwise.
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tipforge import store
+from tipforge.app import store
 
 #: Columns that describe the computation, not its result.
 VOLATILE = {"run_id", "seconds"}

@@ -1,5 +1,5 @@
 """Tasks of the design stage: contact areas per training object, difference blocks, one
-clustering per K, the primitives, one SQP design per primitive (:mod:`tipforge.designing`),
+clustering per K, the primitives, one SQP design per primitive (:mod:`tipforge.app.designing`),
 each from tables (values) to tables; the stage's tables are written once it ends
 (:mod:`tasks.persist`)."""
 
@@ -12,7 +12,7 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from tasks.caching import COMPUTE
-from tipforge import designing
+from tipforge.app import designing
 from tipforge.catalog import CatalogObject, load_catalog
 from tipforge.clustering import Clustering
 

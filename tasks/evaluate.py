@@ -1,5 +1,5 @@
 """Tasks of the evaluate stage: the jobs, and every grasp plan of one object, one task per
-object (:mod:`tipforge.evaluation`)."""
+object (:mod:`tipforge.app.evaluation`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from prefect.cache_policies import NO_CACHE
 from prefect.states import Failed
 
 from tasks.caching import COMPUTE
-from tipforge import evaluation
+from tipforge.app import evaluation
 from tipforge.catalog import CatalogObject, load_catalog
 from tipforge.fingertip import Design
 
@@ -16,7 +16,7 @@ from tipforge.fingertip import Design
 @task(name="evaluation-inputs", cache_policy=NO_CACHE)
 def inputs(benchmark: str | None, planner: str, gripper: str | None) -> tuple[str, str | None]:
     """The benchmark catalog and gripper file an evaluation reads
-    (:func:`tipforge.evaluation.inputs`)."""
+    (:func:`tipforge.app.evaluation.inputs`)."""
     return evaluation.inputs(benchmark, planner, gripper)
 
 
@@ -34,7 +34,7 @@ def plan_object(designs: dict[str, Design], obj: CatalogObject, pairs: list[tupl
                 params: evaluation.EvaluateParams, run_id: str = ""
                 ) -> list[evaluation.PlanOutcome] | State[list[evaluation.PlanOutcome]]:
     """Algorithm 2 on the object with every pair, each grasp scored by the pull test and
-    robustness (:func:`tipforge.evaluation.object_plans`: the object's mesh built once). An
+    robustness (:func:`tipforge.app.evaluation.object_plans`: the object's mesh built once). An
     object with a plan that failed or erred ends Failed with every outcome as its data: not
     cached, so the next run tries it again."""
     outcomes = evaluation.object_plans(designs, obj, pairs, params, run_id)

@@ -12,7 +12,7 @@ import pyarrow as pa
 from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge import evaluation, plan_parts, runs, store
+from tipforge.app import evaluation, plan_parts, runs, store
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
 from tipforge.printing import write_printables
@@ -106,7 +106,7 @@ def merge_plans(run_dir: Path, keys: list[str], benchmark: str) -> Path:
 def name_unnamed_rows(run_dir: Path) -> None:
     """Rows of a run from before tables named their benchmark get the catalog the run's last
     evaluation read (before a new evaluation begins)."""
-    from tipforge.runview import BENCHMARK_TABLES
+    from tipforge.app.runview import BENCHMARK_TABLES
 
     if not (Path(run_dir) / runs.MANIFEST).is_file():
         return

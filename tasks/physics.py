@@ -1,5 +1,5 @@
 """Tasks of the physics check: which plans, and one object's plans simulated in MuJoCo
-(:mod:`tipforge.physics`, through :mod:`tipforge.evaluation`)."""
+(:mod:`tipforge.physics`, through :mod:`tipforge.app.evaluation`)."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ from typing import Any
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge import evaluation, plan_parts, store
+from tipforge.app import evaluation, plan_parts, store
 
 
 @task(name="physics-jobs", cache_policy=NO_CACHE)
 def jobs(run_dir: Path, pairs: list[str] | None) -> tuple[list[tuple[str, list[str]]], str]:
     """(object, pairs) of the plans to simulate, and the benchmark catalog their meshes are
     read from (the one the last evaluation recorded)."""
-    from tipforge.runview import RunView
+    from tipforge.app.runview import RunView
 
     view = RunView.load(run_dir, settle=True)
     return evaluation.physics_jobs(view, pairs), str(view.catalog.path)
@@ -26,7 +26,7 @@ def jobs(run_dir: Path, pairs: list[str] | None) -> tuple[list[tuple[str, list[s
 @task(name="physics-object", task_run_name="physics-{obj_name}", cache_policy=NO_CACHE)
 def simulate_object(run_dir: Path, obj_name: str, pairs: list[str]) -> list[dict[str, Any]]:
     """One object's plans simulated (its convex decomposition shared by its pairs)."""
-    from tipforge.runview import RunView
+    from tipforge.app.runview import RunView
 
     return evaluation.physics_object(RunView.load(run_dir), obj_name, pairs)
 
@@ -34,7 +34,7 @@ def simulate_object(run_dir: Path, obj_name: str, pairs: list[str]) -> list[dict
 @task(name="write-physics-check", retries=2, retry_delay_seconds=1, cache_policy=NO_CACHE)
 def write(run_dir: Path, rows: list[dict[str, Any]]) -> Path:
     """The ``physics_check`` rows of the run's last evaluated benchmark (the others' kept)."""
-    from tipforge.runs import load_manifest
+    from tipforge.app.runs import load_manifest
 
     table = store.rows_table("physics_check", rows)
     benchmark = load_manifest(run_dir, settle=False).evaluated_benchmark

@@ -9,9 +9,10 @@ import pyarrow as pa
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge import coverage, recommendation
+from tipforge import coverage
+from tipforge.app import recommending
+from tipforge.app.runview import RunView
 from tipforge.catalog import load_catalog
-from tipforge.runview import RunView
 
 
 # not cached: it reads the run's plans and stability tables, which its inputs do not name
@@ -22,7 +23,7 @@ def recommend(run_dir: Path, benchmark: str, rule: coverage.LoadRule, mounts: in
     objects."""
     catalog = load_catalog(benchmark)
     view = RunView.load(run_dir, catalog.name)
-    return recommendation.recommendation_tables(
+    return recommending.recommendation_tables(
         catalog.objects, view.table("plans").to_pandas(), view.table("stability").to_pandas(),
         rule, mounts, prints, str(run_dir))
 
@@ -31,7 +32,7 @@ def recommend(run_dir: Path, benchmark: str, rule: coverage.LoadRule, mounts: in
 def catalog(run_dir: Path, benchmark: str | None) -> str:
     """The catalog whose objects a recommendation is for: the given one, else the one the
     run's last evaluation read."""
-    from tipforge.runs import load_manifest
+    from tipforge.app.runs import load_manifest
 
     if benchmark:
         return benchmark

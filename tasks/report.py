@@ -31,7 +31,7 @@ def build_report(run_dir: Path) -> Path:
 def design_summary(run_dir: Path) -> list[dict[str, Any]]:
     """Per fingertip: its areas and residuals, designed against flat (a table artifact)."""
     from reports.summary import design_summary as summary
-    from tipforge.runview import RunView
+    from tipforge.app.runview import RunView
 
     rows = summary(RunView.load(run_dir))
     create_table_artifact(key="design-residuals", table=rows, description=(
@@ -45,7 +45,7 @@ def evaluation_summary(run_dir: Path) -> dict[str, Any]:
     """The run's plans counted, per pair, and the designed pairs against flat (artifacts)."""
     from reports.summary import evaluation_summary as summary
     from reports.summary import stability_wins
-    from tipforge.runview import RunView
+    from tipforge.app.runview import RunView
 
     view = RunView.load(run_dir)
     result = summary(view)
@@ -73,7 +73,7 @@ def publish_report(report: Path, run_id: str) -> str:
 def physics_agreement(run_dir: Path) -> dict[str, Any]:
     """How the model and MuJoCo agree over the run's ``physics_check`` (a table artifact)."""
     from reports.summary import physics_agreement as agreement
-    from tipforge.runview import RunView
+    from tipforge.app.runview import RunView
 
     result = agreement(RunView.load(run_dir))
     create_table_artifact(key="physics-agreement", table=[

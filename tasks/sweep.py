@@ -1,5 +1,5 @@
 """Tasks of a K sweep: every K's coverage against the designs printed, and the sweep's page
-(:mod:`tipforge.sweep`)."""
+(:mod:`tipforge.app.sweep`)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from tasks.persist import IO
-from tipforge import store, sweep
+from tipforge.app import store, sweep
 
 
 # not cached: it reads the runs' recommendation tables, which its inputs do not name

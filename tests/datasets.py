@@ -18,7 +18,7 @@ import pandas as pd
 import pyarrow as pa
 import yaml
 
-from tipforge import store
+from tipforge.app import store
 from tipforge.catalog import safe_yaml
 
 PER_OBJECT = ("plans", "plan_points", "stability", "robustness")

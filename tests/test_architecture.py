@@ -20,13 +20,17 @@ from tipforge import provenance
 CORE = ROOT / "src" / "tipforge"
 
 
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(CORE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
 def core_imports() -> dict[str, set[str]]:
-    """Module → the tipforge modules it imports (anywhere in its source)."""
-    out = {}
-    for path in CORE.glob("*.py"):
-        name = f"tipforge.{path.stem}" if path.stem != "__init__" else "tipforge"
-        out[name] = {m for m in provenance._imports(name) if m.startswith("tipforge.")}
-    return out
+    """Module → the tipforge modules it imports (anywhere in its source), for the numerical
+    core and the application layer (``tipforge.app``)."""
+    return {_module_name(path): {m for m in provenance._imports(_module_name(path))
+                                 if m.startswith("tipforge.")}
+            for path in sorted(CORE.rglob("*.py"))}
 
 
 def test_the_core_imports_one_way():
@@ -40,16 +44,21 @@ def test_the_core_imports_one_way():
             del remaining[k]
     # the numerical layer imports nothing above its checks
     assert graph["tipforge.bezier"] <= {"tipforge.checks", "tipforge.errors"}
-    # nothing in the core reaches the orchestration or the report
-    for name in graph:
-        text = (CORE / f"{name.removeprefix('tipforge.') or '__init__'}.py").read_text() \
-            if name != "tipforge" else (CORE / "__init__.py").read_text()
-        for node in ast.walk(ast.parse(text)):
+    # the numerical core imports nothing of the application layer above it (its stages on
+    # tables, the store, the run directory and its record)
+    app = {m for m in graph if m.startswith("tipforge.app")}
+    assert len(app) >= 10
+    for name, imported in graph.items():
+        if name not in app:
+            assert not imported & app, (name, sorted(imported & app))
+    # nothing in the core or the application layer reaches the orchestration or the report
+    for path in CORE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             modules = ([node.module] if isinstance(node, ast.ImportFrom) and node.module else
                        [a.name for a in node.names] if isinstance(node, ast.Import) else [])
             for module in modules:  # `from prefect import x` and `import prefect` alike
                 assert module.split(".")[0] not in ("flows", "tasks", "reports", "cli",
-                                                    "prefect"), (name, module)
+                                                    "prefect"), (path.name, module)
 
 
 def _imported_packages(folder: str) -> set[tuple[str, str]]:
@@ -81,7 +90,7 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
     reached = provenance.reach(provenance.function_modules(fn))
     assert "tipforge.planner" in reached and "tipforge.stability" in reached
     assert not {"reports.summary", "reports.build", "tipforge.clustering",
-                "tipforge.branch_and_bound", "tipforge.designing"} & set(reached)
+                "tipforge.branch_and_bound", "tipforge.app.designing"} & set(reached)
     before = provenance.code_digest(fn)
     real = provenance.module_file
 
@@ -93,7 +102,7 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
         copy.write_text(path.read_text() + "\n# an edited sentence\n")
         return copy
 
-    for module, changes in (("reports.summary", False), ("tipforge.designing", False),
+    for module, changes in (("reports.summary", False), ("tipforge.app.designing", False),
                             ("tipforge.planner", True), ("tipforge.gripper", True)):
         monkeypatch.setattr(provenance, "module_file",
                             lambda m, which=module: edited(m, which))
@@ -143,7 +152,7 @@ def test_bad_options_fail_first_in_one_line_and_leave_no_run(prefect_api, tmp_pa
 def test_a_bug_shows_its_traceback_and_bad_input_does_not(prefect_api, monkeypatch, tmp_path):
     """A ValueError that is not tipforge's own, raised inside a stage, is a bug: traceback, exit
     1, and the run says it failed; tipforge's own errors stay one line, exit 2."""
-    from tipforge import designing, runs
+    from tipforge.app import designing, runs
 
     def broken(tables):
         raise ValueError("an injected bug")
@@ -168,7 +177,7 @@ def test_a_bug_inside_a_plan_is_an_internal_error_not_bad_input(prefect_api, mon
     """An exception that is not tipforge's own, raised while one object is planned, is
     recorded as that plan's internal error (status "error", its traceback in the log) apart
     from bad input; the other objects are planned, the command exits 1."""
-    from tipforge import evaluation, store
+    from tipforge.app import evaluation, store
 
     real = evaluation.plan_pair
 
@@ -270,7 +279,7 @@ def test_compare_runs_finds_a_changed_value(tmp_path):
     import pyarrow as pa
 
     from scripts.compare_runs import compare
-    from tipforge import store
+    from tipforge.app import store
 
     for name in ("a", "b"):
         store.write_table(tmp_path / name, "differences", pa.table({

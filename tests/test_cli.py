@@ -5,7 +5,7 @@ from typer.testing import CliRunner
 
 from cli import app
 from tests.conftest import PipelineRun
-from tipforge import runs, store
+from tipforge.app import runs, store
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.defaults import DEFAULT_SEED
 
@@ -112,8 +112,8 @@ def test_core_and_cli_import_without_prefect():
             # the command line answers --help and bad options at once: no numerical core
             "heavy = {'trimesh', 'scipy', 'open3d', 'pandas'} & set(sys.modules); "
             "assert not heavy, heavy; "
-            "import tipforge, tipforge.designing, tipforge.evaluation, tipforge.store, "
-            "tipforge.runs, tipforge.run_config; "
+            "import tipforge, tipforge.app.designing, tipforge.app.evaluation, tipforge.app.store, "
+            "tipforge.app.runs, tipforge.app.run_config; "
             "assert not [m for m in sys.modules if m.startswith('prefect')], 'prefect loaded'")
     subprocess.run([sys.executable, "-c", code], check=True)
 

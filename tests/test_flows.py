@@ -29,10 +29,10 @@ from tests.conftest import (
     PipelineRun,
     free_port,
 )
-from tipforge import designing, evaluation, plan_parts, runs, store
+from tipforge.app import designing, evaluation, plan_parts, runs, store
+from tipforge.app.runview import RunView
 from tipforge.errors import TipforgeError
 from tipforge.provenance import input_digest
-from tipforge.runview import RunView
 
 pytestmark = pytest.mark.slow
 

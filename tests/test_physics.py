@@ -142,7 +142,7 @@ def test_the_physics_command_checks_a_run(pipeline_run, tmp_path):
     from typer.testing import CliRunner
 
     from cli import app
-    from tipforge import runs, store
+    from tipforge.app import runs, store
 
     run = tmp_path / pipeline_run.run_dir.name
     shutil.copytree(pipeline_run.run_dir, run)
@@ -175,7 +175,7 @@ def test_a_run_with_the_physics_option_checks_its_plans(prefect_api, tmp_path):
     from typer.testing import CliRunner
 
     from cli import app
-    from tipforge import store
+    from tipforge.app import store
 
     cat = tmp_path / "one.yaml"
     cat.write_text("catalog: one\nobjects:\n  - name: block\n"

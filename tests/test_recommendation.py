@@ -230,7 +230,7 @@ def test_check_evaluated_names_an_object_without_plans():
 @pytest.mark.parametrize("text,ks", [("2..6", [2, 3, 4, 5, 6]), ("3,2,5,3", [2, 3, 5]),
                                      (" 1 .. 2 ", [1, 2])])
 def test_k_sweep_text(text, ks):
-    from tipforge.sweep import parse_k_sweep
+    from tipforge.app.sweep import parse_k_sweep
 
     assert parse_k_sweep(text) == ks
 
@@ -240,7 +240,7 @@ def test_k_sweep_text(text, ks):
     ("4", "at least two K"), ("2-6", "a range such as 2..6"), ("", "a range such as 2..6"),
     ("2..x", "a range such as 2..6")])
 def test_bad_k_sweeps_are_one_line(text, says):
-    from tipforge.sweep import SweepError, parse_k_sweep
+    from tipforge.app.sweep import SweepError, parse_k_sweep
 
     with pytest.raises(SweepError) as err:
         parse_k_sweep(text)
@@ -248,7 +248,7 @@ def test_bad_k_sweeps_are_one_line(text, says):
 
 
 def test_the_sweep_verdict_is_most_held_then_fewest_prints_then_smallest_k():
-    from tipforge.sweep import verdict
+    from tipforge.app.sweep import verdict
 
     def row(k, prints, covered):
         return {"k": k, "prints": prints, "covered": covered, "objects": 10,

@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 from cli import app
 from tests.conftest import PipelineRun
-from tipforge import plan_parts, runs, store
+from tipforge.app import plan_parts, runs, store
 from tipforge.catalog import MAX_NAME_CHARS, load_catalog
 from tipforge.errors import GeometryError, TipforgeError
 from tipforge.sampling import sample_surface
@@ -263,7 +263,7 @@ def test_store_errors_are_tipforge_errors():
 
 
 def test_an_object_wider_than_the_gripper_is_not_planned(tmp_path):
-    from tipforge import designing, evaluation
+    from tipforge.app import designing, evaluation
     from tipforge.fingertip import flat
     from tipforge.gripper import width_lower_bound
 
@@ -308,7 +308,7 @@ def test_two_processes_building_the_index_never_clash(tmp_path):
 
 
 def test_a_pair_given_twice_is_planned_once():
-    from tipforge.evaluation import evaluate_params
+    from tipforge.app.evaluation import evaluate_params
 
     assert evaluate_params(pairs=["I-I", "flat-flat", "I-I"]).pairs == (
         ("I", "I"), ("flat", "flat"))
@@ -509,7 +509,7 @@ def _evaluate(run, benchmark: str, jobs: list[tuple[str, str]]) -> None:
 
 
 def test_a_second_benchmark_keeps_the_first_ones_rows(tmp_path):
-    from tipforge.runview import read_evaluated
+    from tipforge.app.runview import read_evaluated
 
     run = tmp_path / "run"
     _evaluate(run, "mine", [("cup", "I-I"), ("cup", "flat-flat"), ("bolt", "I-I")])
@@ -537,7 +537,7 @@ def test_rows_from_before_the_benchmark_column_keep_their_catalog(tmp_path):
     """A run written before tables named their benchmark, then evaluated on another catalog
     (the evaluation names the old rows first, from the manifest, before it begins: killed or
     not, it cannot take them for its own)."""
-    from tipforge.runview import BENCHMARK_TABLES
+    from tipforge.app.runview import BENCHMARK_TABLES
 
     run = tmp_path / "run"
     run.mkdir()

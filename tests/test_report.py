@@ -15,7 +15,7 @@ from cli import app
 from reports import build_index, build_report
 from reports.build import BUILD_MARK
 from tests.conftest import EVIL, PipelineRun
-from tipforge import store
+from tipforge.app import store
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / ".test-output"
@@ -218,7 +218,7 @@ def test_provenance_names_every_catalog_each_stage_read(run_dir, tmp_path):
     import json
     import shutil
 
-    from tipforge import runs
+    from tipforge.app import runs
     from tipforge.catalog import load_catalog
 
     run = tmp_path / run_dir.name

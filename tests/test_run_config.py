@@ -1,4 +1,4 @@
-"""One run configuration (tipforge.run_config): built and checked once from a file, the
+"""One run configuration (tipforge.app.run_config): built and checked once from a file, the
 command line's options or a deployment's parameters; recorded whole in the manifest; a run made
 again from its record is the same run."""
 
@@ -14,9 +14,8 @@ from typer.testing import CliRunner
 from cli import app
 from tests.conftest import FLOW_EVALUATE_ARGS, ROOT, PipelineRun
 from tests.test_flows import flow_runs, task_states
-from tipforge import runs
-from tipforge.defaults import BASIN_HOPS, PIPELINE_PLANNER_ITERATIONS, SAMPLING_DENSITY
-from tipforge.run_config import (
+from tipforge.app import runs
+from tipforge.app.run_config import (
     RunConfig,
     RunConfigError,
     load_run_config,
@@ -24,6 +23,7 @@ from tipforge.run_config import (
     run_config,
     with_options,
 )
+from tipforge.defaults import BASIN_HOPS, PIPELINE_PLANNER_ITERATIONS, SAMPLING_DENSITY
 
 sys.path.insert(0, str(ROOT / "scripts"))
 from compare_runs import compare

@@ -1,4 +1,4 @@
-"""The typed manifest and the read model of a run (tipforge.manifest, tipforge.runview)."""
+"""The typed manifest and the read model of a run (tipforge.app.manifest, tipforge.app.runview)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from tipforge import runs, store
+from tipforge.app import runs, store
+from tipforge.app.manifest import Manifest
+from tipforge.app.runview import RunView
 from tipforge.contact import TipShape
 from tipforge.errors import StoreError
 from tipforge.fingertip import flat
-from tipforge.manifest import Manifest
-from tipforge.runview import RunView
 
 
 def _recorded_run(tmp_path):

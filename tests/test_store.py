@@ -5,7 +5,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from tipforge import store
+from tipforge.app import store
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.contact import TipShape
 from tipforge.errors import StoreError
@@ -70,7 +70,7 @@ def test_schema_violations_are_refused_and_keep_the_stored_table(tmp_path, rng):
 
 
 def test_manifest_round_trip(tmp_path):
-    from tipforge import runs
+    from tipforge.app import runs
 
     m = {"parameters": {"density": 1e6, "tip": {"width": 0.02}}, "seed": np.int64(3)}
     runs.write_manifest(tmp_path, m)

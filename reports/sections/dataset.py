@@ -14,8 +14,8 @@ from reports.page import (
     Page,
     fmt,
 )
-from tipforge import store
-from tipforge.runview import RunView
+from tipforge.app import store
+from tipforge.app.runview import RunView
 
 
 def section(page: Page, view: RunView) -> None:

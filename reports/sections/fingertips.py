@@ -11,8 +11,9 @@ from reports.page import (
     Page,
     thin,
 )
-from tipforge import bezier, store
-from tipforge.runview import RunView
+from tipforge import bezier
+from tipforge.app import store
+from tipforge.app.runview import RunView
 
 
 def section(page: Page, view: RunView) -> None:

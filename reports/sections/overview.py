@@ -12,8 +12,8 @@ from reports.page import (
     Page,
     html_table,
 )
-from tipforge.manifest import CatalogRecord, Manifest
-from tipforge.runview import RunView, benchmark_counts
+from tipforge.app.manifest import CatalogRecord, Manifest
+from tipforge.app.runview import RunView, benchmark_counts
 
 
 def section(page: Page, view: RunView) -> None:

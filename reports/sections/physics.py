@@ -12,8 +12,8 @@ from reports import summary, svg
 from reports.page import (
     Page,
 )
-from tipforge import store
-from tipforge.runview import RunView
+from tipforge.app import store
+from tipforge.app.runview import RunView
 
 
 def section(page: Page, view: RunView) -> None:

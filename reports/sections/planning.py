@@ -17,9 +17,9 @@ from reports.page import (
     Page,
     fmt,
 )
-from tipforge import store
+from tipforge.app import store
+from tipforge.app.runview import RunView
 from tipforge.errors import TipforgeError
-from tipforge.runview import RunView
 
 
 def section(page: Page, view: RunView) -> None:

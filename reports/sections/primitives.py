@@ -14,9 +14,9 @@ from reports.page import (
     Page,
     thin,
 )
-from tipforge import store
+from tipforge.app import store
+from tipforge.app.runview import RunView
 from tipforge.clustering import adjusted_rand_index
-from tipforge.runview import RunView
 
 
 def section(page: Page, view: RunView) -> None:

@@ -13,8 +13,8 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from reports import summary, svg
-from tipforge import store
-from tipforge.runview import RunView
+from tipforge.app import store
+from tipforge.app.runview import RunView
 
 
 def section(page: Any, view: RunView) -> None:

@@ -11,8 +11,8 @@ from reports import summary, svg
 from reports.page import (
     Page,
 )
+from tipforge.app.runview import RunView
 from tipforge.defaults import DYNAMOMETER_LIMIT
-from tipforge.runview import RunView
 
 
 def section(page: Page, view: RunView) -> None:

@@ -243,7 +243,7 @@ def _vec3(value: Any, ctx: _Ctx, positive: bool = False, nonzero: bool = False) 
 
 
 #: Longest object name: names are shown in tables, reports and one-line messages; files use a
-#: bounded key derived from the name (:func:`tipforge.store.file_key`), so the limit is for
+#: bounded key derived from the name (:func:`tipforge.app.store.file_key`), so the limit is for
 #: people, not for the file system.
 MAX_NAME_CHARS = 256
 

@@ -103,7 +103,7 @@ def object_load(obj: CatalogObject, rule: LoadRule, mesh: Any = None) -> ObjectL
     return ObjectLoad(obj.name, mass * GRAVITY * rule.safety_factor, mass, source)
 
 
-#: Columns of a coverage frame (``coverage`` table, :mod:`tipforge.store`).
+#: Columns of a coverage frame (``coverage`` table, :mod:`tipforge.app.store`).
 COLUMNS = ("object", "pair", "tip_a", "tip_b", "load_n", "mass_kg", "mass_source",
            "least_break_n", "margin", "covered", "reason")
 

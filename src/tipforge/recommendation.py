@@ -407,19 +407,3 @@ def recommendation_rows(rec: Recommendation) -> list[dict[str, object]]:
                     "optimal": c.optimal if method == "exact" else None, "gap": a.gap,
                     "load_rule": rec.load_rule})
     return rows
-
-
-def recommendation_tables(objects: Any, plans: pd.DataFrame, stability: pd.DataFrame,
-                          rule: Any, mounts: int, prints: int | None, where: str
-                          ) -> dict[str, Any]:
-    """The ``coverage`` and ``recommendation`` tables (pyarrow) for the catalog ``objects``
-    from a run's ``plans`` and ``stability`` frames under the load ``rule``
-    (:class:`tipforge.coverage.LoadRule`); ``where`` names the run in errors."""
-    from tipforge import coverage, store
-
-    coverage.check_evaluated(objects, plans, where)
-    frame = coverage.coverage(plans[plans.object.isin([o.name for o in objects])], stability,
-                              coverage.catalog_loads(objects, rule))
-    rec = recommend(frame, mounts, prints, rule.describe())
-    return {"coverage": store.rows_table("coverage", coverage.coverage_rows(frame)),
-            "recommendation": store.rows_table("recommendation", recommendation_rows(rec))}

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from tipforge import store
+from tipforge.app import store
 from tipforge.catalog import Catalog, CatalogObject
 from tipforge.checks import check_seed
 from tipforge.clustering import METHODS as CLUSTERING_METHODS

@@ -13,10 +13,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from tipforge.app.run_config import RunConfig
 from tipforge.catalog import show
 from tipforge.defaults import K_MAX
 from tipforge.errors import TipforgeError
-from tipforge.run_config import RunConfig
 
 
 class SweepError(TipforgeError):

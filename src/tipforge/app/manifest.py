@@ -1,7 +1,7 @@
 """A run's manifest as typed values: :class:`Manifest`, its :class:`StageRecord` history and the
 :class:`CatalogRecord` of each file a stage read.
 
-``manifest.json`` is written by :mod:`tipforge.runs` (a mapping, so a manifest of an earlier or
+``manifest.json`` is written by :mod:`tipforge.app.runs` (a mapping, so a manifest of an earlier or
 later tipforge keeps every key it has); whatever reads a run reads it through
 :func:`manifest_of` / :meth:`Manifest.from_mapping`, which checks the types of the keys it
 gives and says which key of which file holds what instead. Keys a reader does not know stay
@@ -16,7 +16,7 @@ from typing import Any
 
 from tipforge.errors import StoreError
 
-#: How a run or a stage ended, or that it is still going (:mod:`tipforge.runs`).
+#: How a run or a stage ended, or that it is still going (:mod:`tipforge.app.runs`).
 STATUSES = ("running", "completed", "failed", "interrupted")
 
 
@@ -122,7 +122,7 @@ class StageRecord:
 
 @dataclass(frozen=True)
 class Manifest:
-    """What a run read, with which parameters, and how it ended (:mod:`tipforge.runs`).
+    """What a run read, with which parameters, and how it ended (:mod:`tipforge.app.runs`).
 
     ``stages`` in the order they ran; ``parameters`` and ``catalogs`` the latest of each stage
     kind and role; ``config`` the run configuration that makes the run again (None for a run

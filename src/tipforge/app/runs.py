@@ -34,9 +34,9 @@ from typing import Any
 
 import numpy as np
 
+from tipforge.app.manifest import STATUSES, Manifest
 from tipforge.atomic import write_text
 from tipforge.errors import StoreError
-from tipforge.manifest import STATUSES, Manifest
 
 MANIFEST = "manifest.json"
 #: Longest run identifier: it names a directory (file systems allow 255 bytes per name).
@@ -152,7 +152,7 @@ def read_manifest(run_dir: str | Path, settle: bool = True) -> dict[str, Any]:
 
 
 def load_manifest(run_dir: str | Path, settle: bool = True) -> Manifest:
-    """The run's manifest as typed values (:class:`tipforge.manifest.Manifest`), read by
+    """The run's manifest as typed values (:class:`tipforge.app.manifest.Manifest`), read by
     :func:`read_manifest`."""
     return Manifest.from_mapping(read_manifest(run_dir, settle),
                                  str(Path(run_dir) / MANIFEST))
@@ -226,7 +226,7 @@ def catalog_records(paths: Mapping[str, str | Path | None]) -> dict[str, dict[st
 
 def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
     """Reserve a fresh ``root/<prefix>-<UTC timestamp>`` directory (suffixed if it exists)."""
-    from tipforge.store import resolve_root
+    from tipforge.app.store import resolve_root
 
     stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     where = resolve_root(root)
@@ -253,7 +253,7 @@ def begin_stage(run_dir: str | Path, stage: str, parameters: Mapping[str, Any],
     ``running``, owned by this process, and the stage's parameters, seed and catalogs are
     appended to its history (an ``optional`` stage, a check, does not decide the run's outcome:
     killed, it leaves the run as it was); ``config``, the stage's run configuration
-    (:meth:`tipforge.run_config.RunConfig.as_mapping`), becomes the run's
+    (:meth:`tipforge.app.run_config.RunConfig.as_mapping`), becomes the run's
     (:func:`recorded_config`). A stage an earlier, gone process left ``running`` is recorded
     ``interrupted`` first. Returns the manifest."""
     run = Path(run_dir)

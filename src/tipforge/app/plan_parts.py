@@ -15,8 +15,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from tipforge.errors import StoreError
-from tipforge.store import (
+from tipforge.app.store import (
     PLAN_TABLES,
     check_table,
     file_key,
@@ -24,6 +23,7 @@ from tipforge.store import (
     rows_table,
     write_table,
 )
+from tipforge.errors import StoreError
 
 
 def part_key(obj_name: str, pair: str, benchmark: str) -> str:

@@ -28,7 +28,7 @@ The file has the shape of :meth:`RunConfig.as_mapping`; every key is optional (t
     physics: false                          # check the pull test in MuJoCo after evaluating
 
 Pure values: reading the catalogs and the gripper file is the stages' business
-(:func:`tipforge.evaluation.inputs`).
+(:func:`tipforge.app.evaluation.inputs`).
 """
 
 from __future__ import annotations
@@ -53,8 +53,8 @@ from tipforge.defaults import (
 from tipforge.errors import TipforgeError
 
 if TYPE_CHECKING:  # the stages load the numerical core: `import cli` stays light without it
-    from tipforge.designing import DesignParams
-    from tipforge.evaluation import EvaluateParams
+    from tipforge.app.designing import DesignParams
+    from tipforge.app.evaluation import EvaluateParams
 
 
 class RunConfigError(TipforgeError):
@@ -108,18 +108,19 @@ class RunConfig:
 
     def design_params(self) -> DesignParams:
         """The design stage's parameters."""
+        from tipforge.app.designing import DesignParams
         from tipforge.contact import TipShape
-        from tipforge.designing import DesignParams
 
         d = self.design
         return DesignParams(tip=TipShape(*d.tip), density=self.density, seed=self.seed,
                             k_max=d.k_max, clustering=d.clustering, k=d.k, hops=d.hops)
 
     def evaluate_params(self, gripper: str | None) -> EvaluateParams:
-        """The evaluate stage's :class:`tipforge.evaluation.EvaluateParams` with ``gripper``, the
-        gripper file the evaluation reads (:func:`tipforge.evaluation.inputs` resolves it: this
-        config's, else the catalog's; ``None``, Baxter's)."""
-        from tipforge.evaluation import evaluate_params
+        """The evaluate stage's :class:`tipforge.app.evaluation.EvaluateParams` with
+        ``gripper``, the gripper file the evaluation reads
+        (:func:`tipforge.app.evaluation.inputs` resolves it: this config's, else the
+        catalog's; ``None``, Baxter's)."""
+        from tipforge.app.evaluation import evaluate_params
 
         e = self.evaluate
         return evaluate_params(

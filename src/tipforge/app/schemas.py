@@ -1,6 +1,6 @@
 """The tables of a run: one Parquet schema per table, each with its documentation, defined
 once; and the columns added since a table was first written, with what an older table holds in
-their place (:mod:`tipforge.store` reads and writes them)."""
+their place (:mod:`tipforge.app.store` reads and writes them)."""
 
 from __future__ import annotations
 
@@ -269,7 +269,7 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("greedy_covered", pa.int32(), False),
         ("designs", pa.list_(pa.string()), False),
         ("optimal", pa.bool_(), False),
-        doc="A K sweep (tipforge.sweep): per number of primitives K (its run run_id) and "
+        doc="A K sweep (tipforge.app.sweep): per number of primitives K (its run run_id) and "
             "number of designs printed, the objects held by the exact recommendation (of "
             "all), the greedy one's, the designs printed, and whether HiGHS proved it.",
     ),

@@ -3,7 +3,7 @@ each read once, for whatever reads a finished or running run (the report, the co
 summaries, the physics check, the recommendation).
 
 A run evaluated on several benchmark catalogs keeps every catalog's rows in its plan tables
-and ``physics_check`` (:mod:`tipforge.store`: each row's ``benchmark``). A view shows one
+and ``physics_check`` (:mod:`tipforge.app.store`: each row's ``benchmark``). A view shows one
 evaluation: the rows of one benchmark, by default the one the run's last evaluation read (its
 manifest's ``catalogs.benchmark``), together with rows from before the column existed (null:
 a run of that age kept one benchmark's rows only, and the next evaluation names them).
@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING, Any
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from tipforge import store
+from tipforge.app import store
+from tipforge.app.manifest import Manifest
 from tipforge.errors import StoreError
-from tipforge.manifest import Manifest
 
 if TYPE_CHECKING:  # the view reads them only when asked: the command line stays light
     import pandas as pd
@@ -74,8 +74,8 @@ class RunView:
     def load(cls, run_dir: str | Path, benchmark: str | None = None,
              settle: bool = False) -> RunView:
         """The view of ``run_dir`` (its manifest read now; with ``settle`` a run whose process
-        is gone is recorded interrupted first, :func:`tipforge.runs.read_manifest`)."""
-        from tipforge.runs import load_manifest
+        is gone is recorded interrupted first, :func:`tipforge.app.runs.read_manifest`)."""
+        from tipforge.app.runs import load_manifest
 
         run = Path(run_dir)
         try:
@@ -94,7 +94,7 @@ class RunView:
     def table(self, name: str) -> pa.Table:
         """Table ``name`` (for a benchmark's table, the rows of :attr:`benchmark` and those from
         before the column); an error naming the file where it is missing or of another
-        schema (:func:`tipforge.store.read_table`)."""
+        schema (:func:`tipforge.app.store.read_table`)."""
         if name not in self._tables:
             table = store.read_table(self.run_dir, name)
             self._tables[name] = (_rows_of(table, self.benchmark)

@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from tipforge import store
+from tipforge.app import store
+from tipforge.app.runview import RunView
 from tipforge.catalog import Catalog, CatalogObject, show
 from tipforge.checks import check_seed
 from tipforge.contact import rms_mm
@@ -30,7 +31,6 @@ from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
 from tipforge.planner import PlannerParams, plan
 from tipforge.robustness import robustness
-from tipforge.runview import RunView
 from tipforge.shapes import build_mesh
 from tipforge.stability import Holding, StabilityParams, pull_test
 from tipforge.training import object_seed
@@ -264,7 +264,7 @@ def evaluate_params(seed: int = DEFAULT_SEED, iterations: int = PIPELINE_PLANNER
                     pairs: list[str] | None = None, planner: str = "realistic",
                     gripper: str | None = None, density: float = SAMPLING_DENSITY
                     ) -> EvaluateParams:
-    """:class:`EvaluateParams` from plain values (:class:`tipforge.run_config.RunConfig`): pairs
+    """:class:`EvaluateParams` from plain values (:class:`tipforge.app.run_config.RunConfig`): pairs
     as "I-II" strings, the planner's mode ("realistic" or "paper", Algorithm 2 to the letter), a
     gripper file (YAML, :func:`tipforge.gripper.load_gripper`; default Baxter's electric
     gripper) and the surface samples per m² of the planner and the stability model."""

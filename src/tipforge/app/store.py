@@ -1,6 +1,6 @@
-r"""The run store: atomic writes and validated reads of the tables (:mod:`tipforge.schemas`).
+r"""The run store: atomic writes and validated reads of the tables (:mod:`tipforge.app.schemas`).
 
-A run directory holds ``<table>.parquet`` files (the manifest is :mod:`tipforge.runs`'). Every
+A run directory holds ``<table>.parquet`` files (the manifest is :mod:`tipforge.app.runs`'). Every
 write goes to a temporary file in the same directory and is renamed into place
 (:mod:`tipforge.atomic`), so a reader never sees half a table and a crash never destroys the
 previous version. Every read checks the file against its table's schema: a truncated, foreign or
@@ -12,7 +12,7 @@ bounded and collision-free whatever the name.
 
 The plan tables and ``physics_check`` hold a run's evaluations on every benchmark catalog, each
 row's ``benchmark`` the catalog's name (null: written before the column): evaluating on a
-catalog replaces its rows and keeps the others' (:mod:`tipforge.plan_parts`).
+catalog replaces its rows and keeps the others' (:mod:`tipforge.app.plan_parts`).
 """
 
 from __future__ import annotations
@@ -28,13 +28,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from tipforge.app.schemas import ADDED_COLUMNS, DERIVED_COLUMNS, POINTS, SCHEMAS, VEC3
 from tipforge.atomic import write_atomic
 from tipforge.checks import FloatArray
 from tipforge.contact import rms_mm
 from tipforge.errors import StoreError
-from tipforge.schemas import ADDED_COLUMNS, DERIVED_COLUMNS, POINTS, SCHEMAS, VEC3
 
-__all__ = ["POINTS", "SCHEMAS", "VEC3"]  # the schemas' home is tipforge.schemas
+__all__ = ["POINTS", "SCHEMAS", "VEC3"]  # the schemas' home is tipforge.app.schemas
 
 def _upgraded(name: str, table: pa.Table) -> pa.Table:
     for column in ADDED_COLUMNS.get(name, ()):
