@@ -14,6 +14,9 @@ from reports.page import (
 from tipforge.app.runview import RunView
 from tipforge.defaults import DYNAMOMETER_LIMIT
 
+#: The paper's dynamometer limit as the page writes it ("30 N").
+LIMIT = f"{DYNAMOMETER_LIMIT:g} N"
+
 
 def section(page: Page, view: RunView) -> None:
     page.h2("Stability and robustness (Fig 13)", "stability")
@@ -21,7 +24,7 @@ def section(page: Page, view: RunView) -> None:
     if stab is None or rob is None:
         page.missing("Not computed in this run: the stability and robustness tables are "
                      "missing, so there are no break forces to draw against the "
-                     "dynamometer's 30 N limit.")
+                     f"dynamometer's {LIMIT} limit.")
         return
     if stab.empty:
         page.missing("No feasible grasp in this run, so nothing was pull-tested.")
@@ -30,7 +33,7 @@ def section(page: Page, view: RunView) -> None:
     objects, pairs = list(force.index), list(force.columns)
     fig = go.Figure([go.Bar(x=objects, y=force[p], name=p) for p in pairs])
     fig.add_hline(y=DYNAMOMETER_LIMIT, line_dash="dash", line_color="black",
-                  annotation_text="dynamometer limit 30 N")
+                  annotation_text=f"dynamometer limit {LIMIT}")
     fig.update_layout(barmode="group", title="Break force of the planned grasps: minimum over "
                       "±X^F, ±Z^F (model, uncapped)", yaxis_title="N", height=420)
     page.figure(fig, "break_force", force.reset_index(),
@@ -42,14 +45,14 @@ def section(page: Page, view: RunView) -> None:
     capped = force.clip(upper=DYNAMOMETER_LIMIT)
     fig = go.Figure([go.Bar(x=objects, y=capped[p], name=p) for p in pairs])
     fig.update_layout(barmode="group", title="Fig 13 the paper's way: break force as its "
-                      "dynamometer records it (minimum over ±X^F, ±Z^F, capped at 30 N)",
+                      f"dynamometer records it (minimum over ±X^F, ±Z^F, capped at {LIMIT})",
                       yaxis_title="N", yaxis_range=[0, DYNAMOMETER_LIMIT * 1.05], height=400)
     page.figure(fig, "break_force_paper", capped.reset_index(),
-                "A grasp the dynamometer cannot break reads 30 N; the paper explains forces "
+                f"A grasp the dynamometer cannot break reads {LIMIT}; the paper explains forces "
                 "above it by caging.")
     page.write_svg("break_force_paper", svg.grouped_bars(
         objects, {p: [None if pd.isna(v) else float(v) for v in capped[p]] for p in pairs},
-        "Fig 13: break force (min over ±X, ±Z, capped at 30 N)", "N"))
+        f"Fig 13: break force (min over ±X, ±Z, capped at {LIMIT})", "N"))
     p5 = rob.pivot_table(index="object", columns="pair", values="p5_force")
     fig = go.Figure([go.Bar(x=list(p5.index), y=p5[p], name=p) for p in p5.columns])
     pull = float(rob.pull.iloc[0])
