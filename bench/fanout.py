@@ -10,7 +10,8 @@ task per object at this one, in one run, on a dataset.
    The process tree is sampled every 0.2 s: CPU seconds of the API server (Prefect's ephemeral
    uvicorn) and of everything else (the evaluation), summed over the processes.
 3. Their tables compared (scripts/compare_runs.py): the fan-out must not change a value.
-4. With --make-run, `tipforge run` (the whole default pipeline, as `make run`) at both commits.
+4. With --make-run, `tipforge run` (the whole default pipeline, as `make run`) at both commits,
+   and their tables compared (the design stage's as well).
 PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL in the environment sets the API
 server's flush interval for both (the base commit's default, 0.5 s, spins its flush loop).
 Goal (the architecture step): ≥ 1.3× faster, the API server's CPU under 15 % of the
@@ -149,9 +150,15 @@ def main() -> None:
                                               f"tipforge run, {label}")
                 rb, ra = figures["run_before"], figures["run_after"]
                 assert isinstance(rb, dict) and isinstance(ra, dict)
+                (made_before,) = (tmp / "run_before").glob("run-*")
+                (made_after,) = (tmp / "run_after").glob("run-*")
+                lines = compare(made_before, made_after)  # the design stage's tables too
+                print("\n".join(f"  {line}" for line in lines))
+                figures["run_identical"] = not [x for x in lines if x.startswith("differs")]
                 print(f"make run (tipforge run, defaults): {rb['wall_s']} s → {ra['wall_s']} "
                       f"s, {rb['wall_s'] / ra['wall_s']:.2f}×; API server CPU "
-                      f"{rb['api_share']:.0%} → {ra['api_share']:.0%}")
+                      f"{rb['api_share']:.0%} → {ra['api_share']:.0%}; tables identical: "
+                      f"{figures['run_identical']}")
             print(json.dumps(figures))
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
