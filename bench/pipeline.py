@@ -7,8 +7,8 @@
    with 1 and with 2 single-threaded worker processes, each with an empty result store:
    the speed-up of the second worker. The default runner (2 threads) did the same plans
    inside (1); its evaluate time is printed beside them.
-Targets on this 2-core machine (the pipeline's own): (1) under 180 s; (2) under 20 % of (1); 2 workers
-at least 1.6 × one. Final line: one JSON object with the figures.
+Targets on this 2-core machine: (1) under 180 s; (2) under 20 % of (1); 2 workers at least
+1.6 × one. Final line: one JSON object with the figures.
 """
 
 from __future__ import annotations

@@ -131,18 +131,18 @@ def check(run: Path, label: str) -> dict:
     import pandas as pd
 
     from tipforge import physics
-    from tipforge.app import evaluation
+    from tipforge.app import physics_check
     from tipforge.app.runview import RunView
 
     rows, t0 = [], time.perf_counter()
     view = RunView.load(run)
-    jobs = evaluation.physics_jobs(view)
+    jobs = physics_check.physics_jobs(view)
     for obj, pairs in jobs:
-        rows += evaluation.physics_object(view, obj, pairs)
+        rows += physics_check.physics_object(view, obj, pairs)
     seconds = time.perf_counter() - t0
     df = pd.DataFrame(rows)
     again = pd.DataFrame([r for obj, pairs in jobs[:2]
-                          for r in evaluation.physics_object(RunView.load(run), obj, pairs)])
+                          for r in physics_check.physics_object(RunView.load(run), obj, pairs)])
     same = bool(np.array_equal(df.mujoco_force.to_numpy()[:len(again)],
                                again.mujoco_force.to_numpy()))
     a = physics.agreement(df)

@@ -29,17 +29,16 @@ def physics(
     flat pair and the designed pair of lowest median residual), and rebuild its report."""
     with command():
         prefect_environment(verbose)
-        from tipforge.app import evaluation
+        from tipforge.app import physics_check
         from tipforge.app.runs import load_manifest
         from tipforge.app.runview import RunView
 
-        load_manifest(run_dir)
-        view = RunView.load(run_dir)
+        view = RunView(run_dir, load_manifest(run_dir), None)
         if not view.has("plans"):
             raise TipforgeError(f"{run_dir} has no plans (plans.parquet); run `tipforge "
                                 f"evaluate` first")
         check_physics()
-        evaluation.physics_pairs(view.table("plans").to_pandas(), pair)
+        physics_check.physics_pairs(view.table("plans").to_pandas(), pair)
         check_runner(runner, workers, dask_address)
         from flows.physics import physics as physics_flow
 

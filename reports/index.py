@@ -25,9 +25,10 @@ from tipforge.errors import TipforgeError
 def _headline(run: Path) -> dict[str, Any] | None:
     try:
         view = RunView.load(run, settle=True)
-    except TipforgeError:
-        return None
-    if view.manifest is None:
+    except TipforgeError as exc:  # a record that is there but unreadable: listed, with why
+        return {"run": run.name, "created": "", "status": "unreadable",
+                "problem": str(exc)[:200]}
+    if view.manifest is None:  # not a run directory
         return None
     try:
         return _headline_figures(view, view.manifest)

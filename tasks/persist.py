@@ -67,7 +67,8 @@ def export_fingertip(run_dir: Path, name: str, design: Design) -> list[Path]:
     return write_printables(Path(run_dir) / "fingertips", name, design)
 
 
-@task(name="read-designs", **IO)
+# not retried: the file is the run's own, so a missing or damaged one is there on every try
+@task(name="read-designs", cache_policy=NO_CACHE)
 def read_designs(run_dir: Path) -> dict[str, Design]:
     """The run's fingertip designs by name (its ``fingertips`` table), read once for the
     evaluation."""

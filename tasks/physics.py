@@ -1,5 +1,5 @@
 """Tasks of the physics check: which plans, and one object's plans simulated in MuJoCo
-(:mod:`tipforge.physics`, through :mod:`tipforge.app.evaluation`)."""
+(:mod:`tipforge.physics`, through :mod:`tipforge.app.physics_check`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tipforge.app import evaluation, plan_parts, store
+from tipforge.app import physics_check, plan_parts, store
 
 
 @task(name="physics-jobs", cache_policy=NO_CACHE)
@@ -19,7 +19,7 @@ def jobs(run_dir: Path, pairs: list[str] | None) -> tuple[list[tuple[str, list[s
     from tipforge.app.runview import RunView
 
     view = RunView.load(run_dir, settle=True)
-    return evaluation.physics_jobs(view, pairs), str(view.catalog.path)
+    return physics_check.physics_jobs(view, pairs), str(view.catalog.path)
 
 
 # not cached: the task reads the run's plans, designs and meshes, which its inputs do not name
@@ -28,7 +28,7 @@ def simulate_object(run_dir: Path, obj_name: str, pairs: list[str]) -> list[dict
     """One object's plans simulated (its convex decomposition shared by its pairs)."""
     from tipforge.app.runview import RunView
 
-    return evaluation.physics_object(RunView.load(run_dir), obj_name, pairs)
+    return physics_check.physics_object(RunView.load(run_dir), obj_name, pairs)
 
 
 @task(name="write-physics-check", retries=2, retry_delay_seconds=1, cache_policy=NO_CACHE)

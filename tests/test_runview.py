@@ -64,8 +64,9 @@ def test_the_typed_manifest_keeps_the_keys_it_does_not_know(tmp_path):
     ({"status": "done"}, "status: expected one of running, completed, failed, interrupted, "
                          "got 'done'"),
     ({"stages": {"design": {}}}, "stages: expected a list, got dict"),
-    ({"catalogs": {"benchmark": "b.yaml"}}, "catalogs.benchmark: expected a mapping, got str"),
-    ({"parameters": {"evaluate": 3}}, "parameters.evaluate: expected a mapping, got int"),
+    ({"catalogs": {"benchmark": "b.yaml"}},
+     "catalogs.benchmark: expected a mapping, got str 'b.yaml'"),
+    ({"parameters": {"evaluate": 3}}, "parameters.evaluate: expected a mapping, got int 3"),
 ])
 def test_a_manifest_of_the_wrong_shape_names_its_file_key_and_value(tmp_path, edit, message):
     run = _recorded_run(tmp_path)
@@ -83,9 +84,26 @@ def test_a_stage_record_of_the_wrong_shape_names_the_stage(tmp_path):
     raw = runs.read_manifest(run)
     raw["stages"][1]["seed"] = 1.5
     runs.write_manifest(run, raw)
-    with pytest.raises(StoreError, match=r"stages\[evaluate\]\.seed: expected an integer seed, "
-                                         r"got 1\.5"):
+    with pytest.raises(StoreError, match=r"stages\[1\] \(evaluate\)\.seed: expected an "
+                                         r"integer seed, got 1\.5"):
         runs.load_manifest(run)
+    raw["stages"][1]["seed"] = 5
+    raw["stages"][0]["catalogs"]["training"]["name"] = 7
+    runs.write_manifest(run, raw)
+    with pytest.raises(StoreError) as err:
+        runs.load_manifest(run)
+    assert str(err.value).endswith(": stages[0] (design).catalogs.training.name: expected text, "
+                                   "got 7")
+
+
+def test_the_index_lists_a_run_whose_record_is_damaged(tmp_path):
+    from reports.index import build_index
+
+    run = _recorded_run(tmp_path)
+    raw = {**runs.read_manifest(run), "seed": "seven"}
+    runs.write_manifest(run, raw)
+    html = build_index(tmp_path).read_text()
+    assert "unreadable" in html and "seed: expected an integer seed, got &#x27;seven&#x27;" in html
 
 
 def _plans(objects_benchmarks):

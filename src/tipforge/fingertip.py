@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -104,6 +104,8 @@ class Design:
     evaluations : int
         Objective evaluations (each one nearest-neighbour pass over every area point).
     seconds : float
+        Wall time of the design (not part of its equality: a cache key holds what a design
+        is, not how fast it was made).
     initial_objective : float
         Eq. 10 at the bounded least-squares fit, the first start.
     lsq_objective : float
@@ -120,7 +122,7 @@ class Design:
     status: str = ""
     iterations: int = 0
     evaluations: int = 0
-    seconds: float = 0.0
+    seconds: float = field(default=0.0, compare=False)
     initial_objective: float = float("nan")
     gradient: str = "analytic"
     lsq_objective: float = float("nan")

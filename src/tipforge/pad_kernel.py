@@ -1,5 +1,5 @@
 """The pads' wrench on the object, compiled: the contact law of :mod:`tipforge.pads`
-(:class:`tipforge.pads.Grip` and :func:`tipforge.stability.wrench_reference`) as one loop over
+(:class:`tipforge.pads.Grip` and :func:`tipforge.equilibrium.wrench_reference`) as one loop over
 poses and elements, with numba.
 
 The pull-test model evaluates the wrench at a few thousand poses per grasp (Newton's probes and

@@ -218,7 +218,7 @@ def candidate_grasp(scene: Scene, level: Level, k: int, parts: FloatArray, objec
 
 def level_grid(params: PlannerParams, star: tuple[float, float, float], level: int,
                iterations: int, pointings: int | None = None
-          ) -> tuple[FloatArray, FloatArray, FloatArray]:
+               ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The α, β and t samples of a level around the best so far (Algorithm 2 lines 3-5);
     ``pointings`` t samples (default ``iterations``)."""
     shrink = float(params.kappa) ** level

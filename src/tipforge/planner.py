@@ -247,17 +247,16 @@ def _merged(found: list[_Search], levels: int
     return best, everything, searched
 
 
-
 def plan(
-         mesh: trimesh.Trimesh,
-         tip_a: Design,
-         tip_b: Design,
-         params: PlannerParams | None = None,
-         rng: np.random.Generator | int | None = None,
-         method: str = "screened",
-         centres: ArrayLike | None = None,
-         search_frame: ArrayLike | None = None,
-         accept: Accept | None = None,
+    mesh: trimesh.Trimesh,
+    tip_a: Design,
+    tip_b: Design,
+    params: PlannerParams | None = None,
+    rng: np.random.Generator | int | None = None,
+    method: str = "screened",
+    centres: ArrayLike | None = None,
+    search_frame: ArrayLike | None = None,
+    accept: Accept | None = None,
 ) -> GraspPlan:
     """Plan the grasp whose contact areas best match the two fingertips (Algorithm 2, in the
     mode of ``params``).

@@ -25,7 +25,7 @@ TOP_POOL = 256
 
 
 def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
-              ) -> tuple[Grasp, ...]:
+                    ) -> tuple[Grasp, ...]:
     """The ``k`` best grasps by objective whose contacts differ by ``distance``, each accepted
     by the gripper's check (tested now, in batches, where the search did not): among the
     ``TOP_POOL`` best candidates, testing at most ``TOP_CHECKS`` of them."""

@@ -151,8 +151,6 @@ def merge_difference_blocks(blocks: list[pa.Table], n: int) -> pa.Table:
     return store.differences_table(gamma)
 
 
-
-
 def k_range(n: int, params: DesignParams) -> list[int]:
     """The K of the elbow curve: 1..min(k_max, N), extended to a fixed ``params.k``."""
     if params.k is not None and not 1 <= params.k <= n:

@@ -1,7 +1,8 @@
 """The evaluate stage (Sections V-VI): every (benchmark object, fingertip pair) planned by the
 hierarchical planner (Algorithm 2, in its realistic or the paper's mode), the flat pair always
 included as the baseline, and each planned grasp scored by the pull test and the robustness
-model; each step a function from stored tables to tables, so a Prefect task is one call."""
+model; each step a function from values (catalog objects, designs, parameters) to tables, so a
+Prefect task is one call."""
 
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ import numpy as np
 import pyarrow as pa
 
 from tipforge.app import store
-from tipforge.app.runview import RunView
 from tipforge.catalog import Catalog, CatalogObject, show
 from tipforge.checks import check_seed
 from tipforge.contact import rms_mm
@@ -368,46 +368,3 @@ def plan_message(obj: str, pair: tuple[str, str], tables: dict[str, pa.Table]) -
     if row["message"]:
         text += f", {row['message']}"
     return text
-
-
-def physics_pairs(plans: Any, pairs: list[str] | None = None) -> list[str]:
-    """The pairs the physics check simulates: ``pairs`` if given, else the flat pair and the
-    designed pair of lowest median planner residual over its feasible plans (one designed
-    pair on every object keeps the check at minutes, not hours)."""
-    if pairs:
-        unknown = sorted(set(pairs) - set(plans.pair))
-        if unknown:
-            raise EvaluationError(f"physics: pairs {unknown} are not in the run's plans "
-                                  f"({', '.join(dict.fromkeys(plans.pair))})")
-        return list(pairs)
-    ok = plans[plans.status == "ok"]
-    designed = ok[ok.pair != "flat-flat"].groupby("pair").rms_mm.median()
-    chosen = [str(designed.idxmin())] if len(designed) else []
-    return [*chosen, "flat-flat"]
-
-
-def physics_jobs(view: RunView, pairs: list[str] | None = None) -> list[tuple[str, list[str]]]:
-    """(object, pairs) of the feasible plans the physics check simulates, per object."""
-    plans = view.table("plans").to_pandas()
-    chosen = physics_pairs(plans, pairs)
-    ok = plans[(plans.status == "ok") & plans.pair.isin(chosen)]
-    return [(obj, list(g.pair)) for obj, g in ok.groupby("object", sort=False)]
-
-
-def physics_object(view: RunView, obj_name: str, pairs: list[str]) -> list[dict[str, Any]]:
-    """``physics_check`` rows of one object's plans for ``pairs``: the object decomposed once,
-    each plan simulated in the paper's four directions beside the model's forces."""
-    from tipforge import physics
-
-    mesh = view.mesh(obj_name)
-    plans = view.table("plans").to_pandas()
-    stab = view.table("stability").to_pandas()
-    parts = physics.object_parts(mesh)
-    rows: list[dict[str, Any]] = []
-    for pair in pairs:
-        plan = plans[(plans.object == obj_name) & (plans.pair == pair)].iloc[0].to_dict()
-        model = stab[(stab.object == obj_name) & (stab.pair == pair)].set_index(
-            "direction").break_force.to_dict()
-        rows += physics.check_rows(mesh, obj_name, plan, view.designs, model,
-                                   view.stability_params, parts=parts)
-    return rows

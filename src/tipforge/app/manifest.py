@@ -20,24 +20,30 @@ from tipforge.errors import StoreError
 STATUSES = ("running", "completed", "failed", "interrupted")
 
 
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _mapping(value: Any, source: str, key: str) -> Mapping[str, Any]:
     if value is None:
         return {}
     if not isinstance(value, Mapping):
-        raise StoreError(f"{source}: {key}: expected a mapping, got {type(value).__name__}")
+        raise StoreError(f"{source}: {key}: expected a mapping, got {type(value).__name__} "
+                         f"{_shown(value)}")
     return value
 
 
 def _text(value: Any, source: str, key: str) -> str | None:
     if value is None or isinstance(value, str):
         return value
-    raise StoreError(f"{source}: {key}: expected text, got {value!r}")
+    raise StoreError(f"{source}: {key}: expected text, got {_shown(value)}")
 
 
 def _seed(value: Any, source: str, key: str) -> int | None:
     if value is None or (isinstance(value, int) and not isinstance(value, bool)):
         return value
-    raise StoreError(f"{source}: {key}: expected an integer seed, got {value!r}")
+    raise StoreError(f"{source}: {key}: expected an integer seed, got {_shown(value)}")
 
 
 def _timings(value: Any, source: str, key: str) -> dict[str, float]:
@@ -59,23 +65,30 @@ class CatalogRecord:
     gripper: str | None = None
 
     @classmethod
-    def from_mapping(cls, role: str, value: Any, source: str) -> CatalogRecord:
-        m = _mapping(value, source, f"catalogs.{role}")
-        return cls(role=role, name=_text(m.get("name"), source, f"catalogs.{role}.name"),
-                   path=_text(m.get("path"), source, f"catalogs.{role}.path"),
-                   sha256=_text(m.get("sha256"), source, f"catalogs.{role}.sha256"),
-                   gripper=_text(m.get("gripper"), source, f"catalogs.{role}.gripper"))
+    def from_mapping(cls, role: str, value: Any, source: str, key: str) -> CatalogRecord:
+        """The record of ``role`` at ``key`` of the manifest ``source`` names."""
+        m = _mapping(value, source, key)
+        return cls(role=role, name=_text(m.get("name"), source, f"{key}.name"),
+                   path=_text(m.get("path"), source, f"{key}.path"),
+                   sha256=_text(m.get("sha256"), source, f"{key}.sha256"),
+                   gripper=_text(m.get("gripper"), source, f"{key}.gripper"))
 
 
 def _catalogs(value: Any, source: str, key: str) -> dict[str, CatalogRecord]:
-    return {str(role): CatalogRecord.from_mapping(str(role), v, f"{source}: {key}")
+    return {str(role): CatalogRecord.from_mapping(str(role), v, source, f"{key}.{role}")
             for role, v in _mapping(value, source, key).items()}
+
+
+def _flag(value: Any, source: str, key: str) -> bool:
+    if isinstance(value, bool):
+        return value
+    raise StoreError(f"{source}: {key}: expected true or false, got {_shown(value)}")
 
 
 def _status(value: Any, source: str, key: str) -> str:
     if value not in STATUSES:
         raise StoreError(f"{source}: {key}: expected one of {', '.join(STATUSES)}, "
-                         f"got {value!r}")
+                         f"got {_shown(value)}")
     return str(value)
 
 
@@ -102,12 +115,14 @@ class StageRecord:
         return float(sum(self.timings_s.values()))
 
     @classmethod
-    def from_mapping(cls, value: Any, source: str) -> StageRecord:
-        m = _mapping(value, source, "stage")
-        stage = _text(m.get("stage"), source, "stages[].stage")
+    def from_mapping(cls, value: Any, source: str, index: int = 0) -> StageRecord:
+        """Stage ``index`` (in the order the stages ran) of the manifest ``source`` names."""
+        m = _mapping(value, source, f"stages[{index}]")
+        stage = _text(m.get("stage"), source, f"stages[{index}].stage")
         if not stage:
-            raise StoreError(f"{source}: stages[]: expected a stage name, got {m.get('stage')!r}")
-        where = f"stages[{stage}]"
+            raise StoreError(f"{source}: stages[{index}].stage: expected a stage name, got "
+                             f"{_shown(m.get('stage'))}")
+        where = f"stages[{index}] ({stage})"
         return cls(stage=stage,
                    status=_status(m.get("status", "completed"), source, f"{where}.status"),
                    started=_text(m.get("started"), source, f"{where}.started"),
@@ -117,7 +132,7 @@ class StageRecord:
                    seed=_seed(m.get("seed"), source, f"{where}.seed"),
                    catalogs=_catalogs(m.get("catalogs"), source, f"{where}.catalogs"),
                    timings_s=_timings(m.get("timings_s"), source, f"{where}.timings_s"),
-                   optional=bool(m.get("optional", False)))
+                   optional=_flag(m.get("optional", False), source, f"{where}.optional"))
 
 
 @dataclass(frozen=True)
@@ -160,7 +175,7 @@ class Manifest:
             status=_status(m.get("status", "completed"), source, "status"),
             message=_text(m.get("message"), source, "message") or "",
             finished=_text(m.get("finished"), source, "finished"),
-            stages=tuple(StageRecord.from_mapping(s, source) for s in stages),
+            stages=tuple(StageRecord.from_mapping(s, source, i) for i, s in enumerate(stages)),
             parameters={str(k): _mapping(v, source, f"parameters.{k}")
                         for k, v in params.items()},
             catalogs=_catalogs(m.get("catalogs"), source, "catalogs"),
