@@ -121,6 +121,19 @@ def sample_surface(
     return PointCloud(points=points, normals=face_normals[face])
 
 
+def check_cloud(points: ArrayLike, name: str = "point cloud") -> FloatArray:
+    """``points`` of an object's cloud, checked: (n, 3) finite, at least two points, not all
+    at one place (a cloud with no extent has no surface to touch). Returns them as float."""
+    p = check_points(points, f"points of {name}")
+    if len(p) < 2:
+        raise GeometryError(f"{name}: expected at least 2 points, got {len(p)}")
+    extent = float(np.max(np.ptp(p, axis=0)))
+    if not extent > 0.0:
+        raise GeometryError(f"{name}: every one of its {len(p)} points is at "
+                            f"{p[0].round(6).tolist()}: no surface to touch")
+    return p
+
+
 def load_point_cloud(path: str | Path, orient_towards_outside: bool = True) -> PointCloud:
     """Read a PLY or PCD point cloud through open3d.
 
@@ -138,12 +151,10 @@ def load_point_cloud(path: str | Path, orient_towards_outside: bool = True) -> P
     if p.suffix.lower() not in {".ply", ".pcd"}:
         raise GeometryError(f"Expected a .ply or .pcd point cloud, got {p.name!r}")
     cloud = o3d.io.read_point_cloud(p)
-    points = np.asarray(cloud.points, dtype=np.float64)
-    if len(points) == 0:
-        raise GeometryError(f"Point cloud file {str(p)!r} holds no points")
+    points = check_cloud(np.asarray(cloud.points, dtype=np.float64), repr(str(p)))
     if not cloud.has_normals():
         spacing = float(np.median(np.asarray(cloud.compute_nearest_neighbor_distance())))
-        if not spacing > 0.0:
+        if not spacing > 0.0:  # duplicated points: open3d's neighbour is the point itself
             raise GeometryError(f"Point cloud {str(p)!r} has coincident points only")
         radius = NORMAL_ESTIMATION_RADIUS_SPACINGS * spacing
         cloud.estimate_normals(
