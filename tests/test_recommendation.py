@@ -277,3 +277,24 @@ def test_a_flat_scan_has_no_load_and_holds_nothing():
     assert frame.reason.iloc[0] == "its load is unknown (see mass_source)"
     problem = recommendation.problem_from_coverage(frame)
     assert exact(problem).uncovered == ("sheet",)
+
+
+def test_the_answer_depends_on_the_coverage_not_on_the_order_of_its_rows():
+    """Ties (the coverage curve asks for the most objects only) are broken the same way
+    whatever order the run's tables list the plans in."""
+    rng = np.random.default_rng(7)
+    for _ in range(8):
+        problem = random_problem(rng, 3, 10, 0.45)
+        rows = [{"object": o, "tip_a": a, "tip_b": b,
+                 "covered": bool(np.isfinite(problem.margin[i, j])),
+                 "margin": float(problem.margin[i, j]) if np.isfinite(problem.margin[i, j])
+                 else float("nan")}
+                for i, o in enumerate(problem.objects) for j, (a, b) in enumerate(problem.pairs)]
+        frame = pd.DataFrame(rows)
+        answers = set()
+        for seed in range(4):
+            shuffled = frame.sample(frac=1.0, random_state=seed).reset_index(drop=True)
+            rec = recommendation.recommend(shuffled, mounts=2)
+            answers.add(repr([(r["question"], r["method"], r["pairs"], r["covered"])
+                              for r in recommendation.recommendation_rows(rec)]))
+        assert len(answers) == 1

@@ -97,9 +97,11 @@ class CoverProblem:
 
 def problem_from_coverage(frame: pd.DataFrame) -> CoverProblem:
     """A :class:`CoverProblem` from a coverage frame (:func:`tipforge.coverage.coverage`):
-    objects and pairs in order of appearance."""
-    objects = tuple(dict.fromkeys(frame.object))
-    pairs = tuple(dict.fromkeys(zip(frame.tip_a, frame.tip_b, strict=True)))
+    objects and pairs sorted by name, so the integer program, and how it breaks a tie between
+    equally good choices, follow from the coverage and not from the order of its rows (a
+    run's tables list plans in the order they were merged)."""
+    objects = tuple(sorted(set(frame.object)))
+    pairs = tuple(sorted(set(zip(frame.tip_a, frame.tip_b, strict=True))))
     margin = np.full((len(objects), len(pairs)), np.nan)
     oi = {o: i for i, o in enumerate(objects)}
     pi = {p: j for j, p in enumerate(pairs)}
