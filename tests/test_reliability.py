@@ -509,7 +509,7 @@ def _evaluate(run, benchmark: str, jobs: list[tuple[str, str]]) -> None:
 
 
 def test_a_second_benchmark_keeps_the_first_ones_rows(tmp_path):
-    from tipforge.app.runview import read_evaluated
+    from tipforge.app.runview import RunView
 
     run = tmp_path / "run"
     _evaluate(run, "mine", [("cup", "I-I"), ("cup", "flat-flat"), ("bolt", "I-I")])
@@ -528,9 +528,10 @@ def test_a_second_benchmark_keeps_the_first_ones_rows(tmp_path):
     # a reader of one evaluation sees its rows
     (run / "manifest.json").write_text(json.dumps(
         {"run_id": "run", "catalogs": {"benchmark": {"name": "ycb"}}, "stages": []}))
-    assert sorted(read_evaluated(run, "plans").column("object").to_pylist()) == ["cup", "mug"]
-    assert read_evaluated(run, "plans", "mine").column("object").to_pylist() == ["cup"]
-    assert len(read_evaluated(run, "plans", "none")) == 0
+    assert sorted(RunView.load(run).table("plans").column("object").to_pylist()) == ["cup",
+                                                                                  "mug"]
+    assert RunView.load(run, "mine").table("plans").column("object").to_pylist() == ["cup"]
+    assert len(RunView.load(run, "none").table("plans")) == 0
 
 
 def test_rows_from_before_the_benchmark_column_keep_their_catalog(tmp_path):

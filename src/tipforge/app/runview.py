@@ -41,12 +41,6 @@ def evaluated_benchmark(manifest: Manifest | None) -> str | None:
     return None if manifest is None else manifest.evaluated_benchmark
 
 
-def read_evaluated(run_dir: str | Path, name: str, benchmark: str | None = None) -> pa.Table:
-    """Table ``name`` of ``run_dir``; for a benchmark's table, the rows of ``benchmark``
-    (default: the last evaluation's) and those from before the column."""
-    return RunView.load(run_dir, benchmark).table(name)
-
-
 def _rows_of(table: pa.Table, benchmark: str | None) -> pa.Table:
     if benchmark is None:
         return table
