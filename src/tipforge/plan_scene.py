@@ -36,6 +36,7 @@ from tipforge.fingertip import Design
 from tipforge.grasp import Centre, Grasp
 from tipforge.gripper import collision_free
 from tipforge.matching import Fingertip, Matching
+from tipforge.perception import Observed, observed_contacts
 from tipforge.planner_params import PlannerError, PlannerParams
 from tipforge.rays import RayScene
 from tipforge.sampling import PointCloud, centre_of_mass, check_mesh, sample_surface
@@ -58,6 +59,9 @@ class Scene:
     #: the plan's acceptance test of the grasps it returns (None: none), and those it refused
     accept: Accept | None = None
     unheld: list[Grasp] = field(default_factory=list)
+    #: what a sensor saw, on a perceived object (:mod:`tipforge.perception`): the mesh is then
+    #: the space that may be occupied, and a contact counts only on observed points
+    observed: Observed | None = None
 
 
 #: A test of grasps the planner is about to return (True: it may return the grasp): the
@@ -86,14 +90,17 @@ def check_design(design: Design, name: str) -> Design:
 
 def prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: PlannerParams,
             rng: np.random.Generator, frame: ArrayLike | None,
-            accept: Accept | None = None) -> Scene:
+            accept: Accept | None = None, observed: Observed | None = None) -> Scene:
+    """The object ``mesh`` prepared for planning. With ``observed`` the points are those seen
+    (not samples of the mesh, which is then the space that may be occupied) and the centre of
+    mass is taken at their centroid (the unseen side's mass is unknown)."""
     check_mesh(mesh)
     a = check_design(tip_a, "tip_a")
     b = check_design(tip_b, "tip_b")
     if a.tip != b.tip:
         raise PlannerError(f"Expected both fingertips to have the same pad box (the contact-area "
                            f"extraction box), got {a.tip} and {b.tip}")
-    cloud = sample_surface(mesh, params.density, rng)
+    cloud = sample_surface(mesh, params.density, rng) if observed is None else observed.cloud
     r = np.eye(3) if frame is None else np.asarray(frame, dtype=np.float64)
     if r.shape != (3, 3) or not np.allclose(r.T @ r, np.eye(3), atol=1e-9):
         raise PlannerError(f"Expected the search frame to be a rotation matrix, got {r.tolist()}")
@@ -108,11 +115,12 @@ def prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: Planner
     return Scene(mesh=mesh, cloud=cloud, tree=tree, rays=rays,
                   matching=Matching(cloud=cloud, tree=tree, tip=a.tip, tips=(tips[0], tips[1]),
                                     min_points=params.min_points),
-                  params=params, frame=r, com=centre_of_mass(mesh),
+                  params=params, frame=r,
+                  com=centre_of_mass(mesh) if observed is None else cloud.points.mean(axis=0),
                   standoffs=(0.0, 0.0) if g is None else (g.standoff(a), g.standoff(b)),
                   distance=None if g is None else ObjectDistance(
                       rays, bool(mesh.is_watertight and mesh.is_winding_consistent)),
-                  accept=accept)
+                  accept=accept, observed=observed)
 
 
 # --- contact pairs and their feasibility ---------------------------------------------------------
@@ -122,6 +130,20 @@ def contact_pairs(scene: Scene, centre: FloatArray, lines: Any) -> ContactPairs:
     find = outermost_pairs if p.crossings == "outermost" else solid_pairs
     return find(scene.rays, scene.tree, scene.cloud, centre, lines, p.normal_radius,
                 bool(scene.mesh.is_winding_consistent))
+
+
+def observed_pairs(scene: Scene, lines: Any, pairs: ContactPairs) -> ContactPairs:
+    """On a perceived object, the pairs whose two contacts lie on observed surface, each moved
+    along its line onto the observed points (:func:`tipforge.perception.observed_contacts`);
+    on a mesh, ``pairs``."""
+    if scene.observed is None or len(pairs) == 0:
+        return pairs
+    d = lines.d[pairs.line]
+    first = observed_contacts(scene.observed, pairs.c1, d)
+    second = observed_contacts(scene.observed, pairs.c2, d)
+    keep = first.observed & second.observed
+    return ContactPairs(line=pairs.line[keep], c1=first.points[keep], c2=second.points[keep],
+                        n1=pairs.n1[keep], n2=pairs.n2[keep])
 
 
 def gripper_opening(scene: Scene, pairs: ContactPairs) -> tuple[FloatArray, FloatArray]:
@@ -181,10 +203,14 @@ class Collisions:
 # --- one level ------------------------------------------------------------------------------------
 
 def cast_level(scene: Scene, centre: Centre, alphas: FloatArray, betas: FloatArray,
-               ts: FloatArray) -> tuple[Level, int]:
-    """The feasible candidates of a level, and the number of lines cast."""
+               ts: FloatArray, counts: dict[str, int] | None = None) -> tuple[Level, int]:
+    """The feasible candidates of a level, and the number of lines cast; ``counts`` gains the
+    pairs dropped for a contact where no point was seen (``unobserved``)."""
     lines = level_lines(centre.frame, alphas, betas)
-    pairs = contact_pairs(scene, centre.point, lines)
+    found = contact_pairs(scene, centre.point, lines)
+    pairs = observed_pairs(scene, lines, found)
+    if counts is not None:
+        counts["unobserved"] += len(found) - len(pairs)
     pairs = pairs.select(feasible_pairs(scene, pairs))
     return level_candidates(lines, pairs, ts, centre.point), len(lines)
 
@@ -230,5 +256,5 @@ def level_grid(params: PlannerParams, star: tuple[float, float, float], level: i
 
 def new_counts() -> dict[str, int]:
     return {"lines": 0, "feasible_lines": 0, "evaluated": 0, "scored": 0, "pruned": 0,
-            "rejected": 0}
+            "rejected": 0, "unobserved": 0}
 

@@ -61,6 +61,7 @@ from tipforge.fingertip import Design
 from tipforge.grasp import Centre, Grasp, GraspPlan
 from tipforge.grasp_centres import centroid_centres, medial_centres, ranked_centres
 from tipforge.matching import METHODS, Scores
+from tipforge.perception import Observed
 from tipforge.plan_scene import (
     Accept,
     Collisions,
@@ -98,7 +99,7 @@ class _LevelResult:
 
 def _run_level(scene: Scene, method: str, centre: Centre, grid: tuple[FloatArray, ...],
                bound: float, counts: dict[str, int]) -> _LevelResult:
-    level, n_lines = cast_level(scene, centre, *grid)
+    level, n_lines = cast_level(scene, centre, grid[0], grid[1], grid[2], counts)
     counts["lines"] += n_lines
     counts["feasible_lines"] += len(level.pairs)
     penalty = scene.params.com_weight * axis_distance(level.pairs, scene.com) ** 2
@@ -221,6 +222,11 @@ def search_note(params: PlannerParams, best: Grasp | None, rounds: int,
         return (f"no grasp the pads hold at rest: the {unheld} best grasps the gripper "
                 f"executes are each squeezed out under no load (the stability model)")
     lines, pairs = counts[0]["lines"], counts[0]["feasible_lines"]
+    unobserved = sum(c.get("unobserved", 0) for c in counts)
+    if pairs == 0 and unobserved:
+        return (f"no grasp with both contacts on observed surface: {unobserved} contact pairs "
+                f"on {lines} lines from {centres} centres had a contact where no point was "
+                f"seen, and no other pair passed the feasibility tests")
     if pairs == 0:
         return (f"no contact pair passed the feasibility tests (opening, antipodality) on "
                 f"any of {lines} lines from {centres} centres")
@@ -257,6 +263,7 @@ def plan(
     centres: ArrayLike | None = None,
     search_frame: ArrayLike | None = None,
     accept: Accept | None = None,
+    observed: Observed | None = None,
 ) -> GraspPlan:
     """Plan the grasp whose contact areas best match the two fingertips (Algorithm 2, in the
     mode of ``params``).
@@ -275,6 +282,9 @@ def plan(
     accept : a test of the grasps about to be returned (the best and its top list); a refused
         best gives way to the next accepted grasp (the evaluate stage passes the stability
         model's rest pose, so the planner returns no grasp the model cannot hold).
+    observed : what a sensor saw of the object (:mod:`tipforge.perception`): ``mesh`` is then
+        the space that may be occupied (:attr:`tipforge.perception.Perceived.solid`), the
+        contact areas come from the observed points and a contact counts only on them.
 
     Returns
     -------
@@ -287,7 +297,7 @@ def plan(
     if method not in METHODS:
         raise PlannerError(f"Expected method in {', '.join(map(repr, METHODS))}, got {method!r}")
     gen = np.random.default_rng(rng)
-    scene = prepare(mesh, tip_a, tip_b, params, gen, search_frame, accept)
+    scene = prepare(mesh, tip_a, tip_b, params, gen, search_frame, accept, observed)
     counts = [new_counts() for _ in range(params.levels)]
     candidates, found = _centres_searched(scene, method, centres, gen, counts)
     best, everything, searched = _merged(found, params.levels)
@@ -295,6 +305,8 @@ def plan(
     best = final_best(scene, best, top)
     widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
     note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld))
+    if observed is not None:
+        note = f"{note}; {observed.rule}".lstrip("; ")
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),

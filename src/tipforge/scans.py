@@ -94,11 +94,17 @@ class ScanSpec:
 @dataclass(frozen=True)
 class Scan:
     """A fused partial scan: the ``cloud`` (points with normals turned towards the cameras),
-    the camera positions ``eyes`` (v, 3) and, per point, the view that saw it ``view`` (n,)."""
+    the camera positions ``eyes`` (v, 3), the point they look at ``target`` (3,), per point the
+    view that saw it ``view`` (n,), and each camera's range image ``ranges`` (v, height_px,
+    width_px): the distance from the eye to what its pixel's ray met, noise included, ``inf``
+    where it met nothing (what tells seen free space from unseen space)."""
 
     cloud: PointCloud
     eyes: FloatArray
     view: np.ndarray
+    target: FloatArray
+    ranges: FloatArray
+    spec: ScanSpec
 
 
 def camera_eyes(mesh: trimesh.Trimesh, spec: ScanSpec) -> tuple[FloatArray, FloatArray]:
@@ -112,15 +118,24 @@ def camera_eyes(mesh: trimesh.Trimesh, spec: ScanSpec) -> tuple[FloatArray, Floa
     return target + spec.distance * unit, target
 
 
-def pinhole_rays(eye: FloatArray, target: FloatArray, spec: ScanSpec) -> FloatArray:
-    """(width_px · height_px, 3) unit directions of a pinhole camera at ``eye`` looking at
-    ``target`` (world z up), one through each pixel's centre."""
+def camera_axes(eye: FloatArray, target: FloatArray) -> FloatArray:
+    """(3, 3) rows: the camera's forward, right and down axes (world z up)."""
     forward = (target - eye) / np.linalg.norm(target - eye)
-    up = np.array([0.0, 0.0, 1.0])
-    right = np.cross(forward, up)
+    right = np.cross(forward, np.array([0.0, 0.0, 1.0]))
     right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    f = 0.5 * spec.width_px / np.tan(np.radians(spec.fov_deg) / 2)
+    return np.array([forward, right, np.cross(forward, right)])
+
+
+def focal_px(spec: ScanSpec) -> float:
+    """The pinhole's focal length in pixels."""
+    return float(0.5 * spec.width_px / np.tan(np.radians(spec.fov_deg) / 2))
+
+
+def pinhole_rays(eye: FloatArray, target: FloatArray, spec: ScanSpec) -> FloatArray:
+    """(height_px · width_px, 3) unit directions of a pinhole camera at ``eye`` looking at
+    ``target`` (world z up), one through each pixel's centre, row by row."""
+    forward, right, down = camera_axes(eye, target)
+    f = focal_px(spec)
     u = (np.arange(spec.width_px) + 0.5 - spec.width_px / 2) / f
     v = (np.arange(spec.height_px) + 0.5 - spec.height_px / 2) / f
     uu, vv = np.meshgrid(u, v)
@@ -128,16 +143,35 @@ def pinhole_rays(eye: FloatArray, target: FloatArray, spec: ScanSpec) -> FloatAr
     return np.asarray(d / np.linalg.norm(d, axis=1, keepdims=True), dtype=np.float64)
 
 
+def pixels(points: FloatArray, eye: FloatArray, target: FloatArray, spec: ScanSpec
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pixel each of ``points`` (n, 3) falls in: row (n,) int, column (n,) int and whether
+    it is in front of the camera and inside the image (n,) bool (:func:`pinhole_rays`' model)."""
+    forward, right, down = camera_axes(eye, target)
+    q = points - eye
+    z = q @ forward
+    f = focal_px(spec)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        col = np.floor(f * (q @ right) / z + spec.width_px / 2)
+        row = np.floor(f * (q @ down) / z + spec.height_px / 2)
+    inside = (z > 0) & (col >= 0) & (col < spec.width_px) & (row >= 0) & (row < spec.height_px)
+    return (np.where(inside, row, 0).astype(np.int64), np.where(inside, col, 0).astype(np.int64),
+            inside)
+
+
 def _view_points(rays: RayScene, eye: FloatArray, target: FloatArray, spec: ScanSpec,
-                 rng: np.random.Generator) -> FloatArray:
-    """The points one camera sees: its rays' first hits, moved along each ray by the depth
-    noise."""
+                 rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
+    """The points one camera sees (its rays' first hits, moved along each ray by the depth
+    noise) and its range image (height_px, width_px), ``inf`` where a ray met nothing."""
     d = pinhole_rays(eye, target, spec)
     face, points, _ = rays.first_hits(np.broadcast_to(eye, d.shape), d)
     seen = face >= 0
     noise = rng.normal(0.0, spec.noise, size=int(seen.sum())) if spec.noise > 0 else 0.0
-    return np.asarray(points[seen] + np.asarray(noise).reshape(-1, 1) * d[seen],
-                      dtype=np.float64)
+    moved = np.asarray(points[seen] + np.asarray(noise).reshape(-1, 1) * d[seen],
+                       dtype=np.float64)
+    ranges = np.full(len(d), np.inf)
+    ranges[seen] = np.linalg.norm(moved - eye, axis=1)
+    return moved, ranges.reshape(spec.height_px, spec.width_px)
 
 
 def _normals_towards(points: FloatArray, eye: FloatArray) -> FloatArray:
@@ -171,9 +205,10 @@ def simulate_scan(mesh: trimesh.Trimesh, spec: ScanSpec, name: str = "object") -
     rays = RayScene(mesh)
     eyes, target = camera_eyes(mesh, spec)
     rng = np.random.default_rng(spec.seed)
-    points, normals, views = [], [], []
+    points, normals, views, images = [], [], [], []
     for k, eye in enumerate(eyes):
-        p = _view_points(rays, eye, target, spec, rng)
+        p, ranges = _view_points(rays, eye, target, spec, rng)
+        images.append(ranges)
         if len(p) < 3:
             continue  # a view that sees (almost) nothing adds nothing
         points.append(p)
@@ -184,4 +219,5 @@ def simulate_scan(mesh: trimesh.Trimesh, spec: ScanSpec, name: str = "object") -
                             f"at {spec.distance} m, {spec.fov_deg}° field of view)")
     p, n, v = np.concatenate(points), np.concatenate(normals), np.concatenate(views)
     keep = _thinned(p, spec.density)
-    return Scan(cloud=PointCloud(points=p[keep], normals=n[keep]), eyes=eyes, view=v[keep])
+    return Scan(cloud=PointCloud(points=p[keep], normals=n[keep]), eyes=eyes, view=v[keep],
+                target=target, ranges=np.stack(images), spec=spec)
