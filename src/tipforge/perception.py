@@ -38,9 +38,10 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from tipforge.checks import FloatArray
+from tipforge.defaults import SAMPLING_DENSITY
 from tipforge.errors import GeometryError
 from tipforge.sampling import PointCloud, check_cloud
-from tipforge.scans import Scan, pixels
+from tipforge.scans import Scan, pixels, simulate_scan, thinned
 
 #: A contact is observed within this many median point spacings of an observed point: 2 (a
 #: crossing between two neighbouring points is at most half a spacing from one; twice a spacing
@@ -232,3 +233,65 @@ def observed_contacts(seen: Observed, points: FloatArray, directions: FloatArray
         shift = float(normal @ (centre - points[k])) / along
         moved[k] = points[k] + np.clip(shift, -seen.spacing, seen.spacing) * directions[k]
     return ObservedContacts(observed=ok, points=moved)
+
+
+def file_cloud(obj: Any, density: float = SAMPLING_DENSITY) -> PointCloud:
+    """A ``cloud:`` entry's points in metres, thinned to ``density`` where the file is denser
+    (one point per voxel of side ``1 / sqrt(density)``, as a scan is), so a contact area holds
+    as many points as on a sampled mesh. A bad file raises a :class:`GeometryError` naming the
+    object."""
+    from tipforge.sampling import load_point_cloud
+
+    try:
+        cloud = load_point_cloud(obj.cloud.path, scale=obj.cloud.scale)
+    except GeometryError as exc:
+        raise GeometryError(f"object {obj.name!r}: {exc}") from exc
+    keep = thinned(cloud.points, density)
+    return PointCloud(points=cloud.points[keep], normals=cloud.normals[keep])
+
+
+def object_scan(obj: Any) -> tuple[Scan, trimesh.Trimesh]:
+    """A ``views:`` entry's simulated scan of its mesh or shape, and that mesh."""
+    from tipforge.shapes import build_mesh
+
+    mesh = build_mesh(obj)
+    try:
+        return simulate_scan(mesh, obj.views, obj.name), mesh
+    except GeometryError as exc:
+        raise GeometryError(f"object {obj.name!r}: {exc}") from exc
+
+
+def perceive_object(obj: Any) -> Perceived:
+    """A catalog object (:class:`tipforge.catalog.CatalogObject`) as the planner sees it: a
+    ``cloud:`` entry's file, a ``views:`` entry's simulated scan of its mesh or shape (judged
+    on that mesh), or the mesh itself. A bad object raises a :class:`GeometryError` naming
+    it."""
+    from tipforge.shapes import build_mesh
+
+    if obj.cloud is not None:
+        cloud = file_cloud(obj)
+        try:
+            return perceive_cloud(cloud)
+        except GeometryError as exc:
+            raise GeometryError(f"object {obj.name!r}: {exc}") from exc
+    if obj.views is None:
+        return perceive_mesh(build_mesh(obj))
+    scan, mesh = object_scan(obj)
+    return perceive_scan(scan, mesh)
+
+
+def perception_of(obj: Any) -> str:
+    """How a catalog object is seen, from its entry alone (:attr:`Perceived.perception`)."""
+    if obj.cloud is not None:
+        return "cloud"
+    return "mesh" if obj.views is None else views_label(obj.views.views)
+
+
+def object_mesh(obj: Any) -> trimesh.Trimesh:
+    """The mesh that stands for a catalog object where one is drawn or weighed: its true mesh
+    (a ``views:`` entry's too), or a cloud file's Poisson surface."""
+    from tipforge.shapes import build_mesh
+
+    if obj.cloud is None:
+        return build_mesh(obj)
+    return perceive_object(obj).solid

@@ -189,7 +189,7 @@ def _normals_towards(points: FloatArray, eye: FloatArray) -> FloatArray:
     return np.asarray(n / np.linalg.norm(n, axis=1, keepdims=True), dtype=np.float64)
 
 
-def _thinned(points: FloatArray, density: float) -> np.ndarray:
+def thinned(points: FloatArray, density: float) -> np.ndarray:
     """Indices of one point per voxel of side ``1 / sqrt(density)`` (the first in scan order):
     overlapping views count once."""
     keys = np.floor(points * np.sqrt(density)).astype(np.int64)
@@ -218,6 +218,6 @@ def simulate_scan(mesh: trimesh.Trimesh, spec: ScanSpec, name: str = "object") -
         raise GeometryError(f"scan of {name!r}: no camera sees the object ({spec.views} views "
                             f"at {spec.distance} m, {spec.fov_deg}° field of view)")
     p, n, v = np.concatenate(points), np.concatenate(normals), np.concatenate(views)
-    keep = _thinned(p, spec.density)
+    keep = thinned(p, spec.density)
     return Scan(cloud=PointCloud(points=p[keep], normals=n[keep]), eyes=eyes, view=v[keep],
                 target=target, ranges=np.stack(images), spec=spec)

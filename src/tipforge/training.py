@@ -93,6 +93,37 @@ def contact_on_mesh(mesh: trimesh.Trimesh, contact: Contact, where: str) -> tupl
     return q, n
 
 
+def contact_on_cloud(cloud: PointCloud, contact: Contact, where: str
+                     ) -> tuple[FloatArray, FloatArray]:
+    """A catalog contact on an observed cloud: snapped to the nearest point (within
+    ``ON_SURFACE_TOL``: a contact where the sensor saw nothing is an error naming it), its
+    normal the mean of the observed normals within ``CLOUD_NORMAL_RADIUS`` (on an edge, about
+    the bisector, as on a mesh) unless the catalog gives one."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(cloud.points)
+    p = check_vector(contact.point, "contact point", nonzero=False)
+    dist, k = tree.query(p)
+    if dist > ON_SURFACE_TOL:
+        raise GeometryError(
+            f"{where}: point {list(contact.point)} is {dist * 1e3:.2f} mm from the nearest "
+            f"observed point (at most {ON_SURFACE_TOL * 1e3:g} mm: the cloud has no point there)")
+    q = cloud.points[int(k)]
+    if contact.normal is not None:
+        n = np.asarray(contact.normal, dtype=np.float64)
+        return q, n / np.linalg.norm(n)
+    n = cloud.normals[tree.query_ball_point(q, CLOUD_NORMAL_RADIUS)].mean(axis=0)
+    if not np.linalg.norm(n) > 0:
+        raise GeometryError(f"{where}: the observed normals at {q.tolist()} cancel out")
+    return q, n / np.linalg.norm(n)
+
+
+#: The observed normals averaged into a training contact's normal on a cloud: within 2 mm
+#: (two point spacings at the sampling density; a flat face's noise averages out, an edge's
+#: two faces give their bisector).
+CLOUD_NORMAL_RADIUS = 0.002
+
+
 def object_areas(
     obj: CatalogObject,
     tip: TipShape,
@@ -102,14 +133,24 @@ def object_areas(
     facing: bool = FACING_FILTER,
     min_points: int = MIN_AREA_POINTS,
 ) -> list[TrainingArea]:
-    """All contact areas of one training object's example grasps, ids from ``first_id``."""
-    mesh = build_mesh(obj)
-    cloud: PointCloud = sample_surface(mesh, density, object_seed(seed, obj.name))
+    """All contact areas of one training object's example grasps, ids from ``first_id``: on
+    samples of its mesh, or on its observed points (a ``cloud:`` file, a ``views:`` scan)."""
+    from tipforge.perception import file_cloud, object_scan
+
+    mesh: trimesh.Trimesh | None = None
+    if obj.cloud is not None:
+        cloud = file_cloud(obj, density)
+    elif obj.views is not None:
+        cloud = object_scan(obj)[0].cloud
+    else:
+        mesh = build_mesh(obj)
+        cloud = sample_surface(mesh, density, object_seed(seed, obj.name))
     out: list[TrainingArea] = []
     for grasp in obj.grasps:
         for finger, contact in enumerate(grasp.contacts):
             where = f"object {obj.name!r}, grasp {grasp.name!r}, contact {finger}"
-            center, normal = contact_on_mesh(mesh, contact, where)
+            center, normal = (contact_on_mesh(mesh, contact, where) if mesh is not None
+                              else contact_on_cloud(cloud, contact, where))
             try:
                 area = extract_area(cloud.points, cloud.normals, center, normal,
                                     contact.pointing, tip, facing=facing, min_points=min_points)

@@ -29,11 +29,12 @@ from tipforge.defaults import (
 )
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
+from tipforge.perception import Perceived, perceive_object, perception_of
 from tipforge.planner import PlannerParams, plan
 from tipforge.robustness import robustness
-from tipforge.shapes import build_mesh
 from tipforge.stability import Holding, StabilityParams, pull_test
 from tipforge.training import object_seed
+from tipforge.truth import OnTruth, judge, on_true_contacts
 
 
 class EvaluationError(TipforgeError):
@@ -91,12 +92,13 @@ PLAN_TABLES = ("plans", "plan_points", "stability", "robustness")
 def plan_tables(designs: Mapping[str, Design], obj: CatalogObject, pair: tuple[str, str],
                 params: EvaluateParams, run_id: str = "") -> dict[str, pa.Table]:
     """Plan one (object, fingertip pair) with the run's designs: :func:`plan_pair` on the
-    object's mesh. A bad object raises a :class:`TipforgeError` naming it."""
+    object as the planner sees it (its mesh, or its cloud). A bad object raises a
+    :class:`TipforgeError` naming it."""
     try:
-        mesh = build_mesh(obj)
+        seen = perceive_object(obj)
     except TipforgeError as exc:
         raise type(exc)(f"object {obj.name!r}, pair {pair_name(*pair)}: {exc}") from exc
-    return plan_pair(mesh, _too_large(mesh, params), designs, obj, pair, params, run_id)
+    return plan_pair(seen, _too_large(seen, params), designs, obj, pair, params, run_id)
 
 
 @dataclass(frozen=True, repr=False)
@@ -123,15 +125,15 @@ def object_plans(designs: Mapping[str, Design], obj: CatalogObject,
     taken once for all of them; one pair's error is that pair's outcome, the others are
     planned (an object that cannot be built fails every pair with the reason)."""
     try:
-        mesh = build_mesh(obj)
-        too_large = _too_large(mesh, params)
+        seen = perceive_object(obj)
+        too_large = _too_large(seen, params)
     except TipforgeError as exc:
         return [PlanOutcome(pair, reason=f"object {obj.name!r}, pair {pair_name(*pair)}: {exc}")
                 for pair in pairs]
     outcomes = []
     for pair in pairs:
         try:
-            outcomes.append(PlanOutcome(pair, plan_pair(mesh, too_large, designs, obj, pair,
+            outcomes.append(PlanOutcome(pair, plan_pair(seen, too_large, designs, obj, pair,
                                                         params, run_id)))
         except TipforgeError as exc:
             outcomes.append(PlanOutcome(pair, reason=str(exc)))
@@ -150,14 +152,18 @@ def outcome_tables(obj: CatalogObject, outcome: PlanOutcome, params: EvaluatePar
                               internal=outcome.internal)
 
 
-def plan_pair(mesh: Any, too_large: str, designs: Mapping[str, Design], obj: CatalogObject,
-              pair: tuple[str, str], params: EvaluateParams, run_id: str = ""
-              ) -> dict[str, pa.Table]:
-    """Plan one (object, fingertip pair) on the object's ``mesh`` (Algorithm 2) and score the
-    grasp (pull test and robustness) → one row of ``plans`` and the object's ``plan_points``,
+def plan_pair(seen: Perceived, too_large: str, designs: Mapping[str, Design],
+              obj: CatalogObject, pair: tuple[str, str], params: EvaluateParams,
+              run_id: str = "") -> dict[str, pa.Table]:
+    """Plan one (object, fingertip pair) on the object as the planner sees it (``seen``: its
+    mesh, or its cloud, :mod:`tipforge.perception`; Algorithm 2) and score the grasp (pull
+    test and robustness) → one row of ``plans`` and the object's ``plan_points``,
     ``stability`` and ``robustness`` rows; ``too_large`` says why the gripper cannot hold it at
-    all ("" when it may). ``run_id`` records which run computed the rows. A bad object raises
-    a :class:`TipforgeError` naming it; :func:`failed_plan_tables` records it."""
+    all ("" when it may). A plan made from a cloud of an object whose true mesh is known is
+    judged again on that mesh (:func:`tipforge.truth.judge`: the ``truth_`` columns), and its
+    pull test and robustness are those of the grasp on the truth. ``run_id`` records which run
+    computed the rows. A bad object raises a :class:`TipforgeError` naming it;
+    :func:`failed_plan_tables` records it."""
     name = pair_name(*pair)
     for tip in pair:
         if tip not in designs:
@@ -170,15 +176,19 @@ def plan_pair(mesh: Any, too_large: str, designs: Mapping[str, Design], obj: Cat
     try:
         # the planner returns only grasps the stability model holds at rest (one notion of a
         # holdable grasp), asked of the few it is about to return
-        result = plan(mesh, *tips, params.planner, rng=seed,
-                      accept=Holding(mesh, *tips, params.stability, seed))
+        result = plan(seen.solid, *tips, params.planner, rng=seed,
+                      accept=Holding(seen.solid, *tips, params.stability, seed),
+                      observed=seen.observed)
     except TipforgeError as exc:
         raise type(exc)(f"object {obj.name!r}, pair {name}: {exc}") from exc
-    row = {**store.plan_row(obj.name, name, pair[0], pair[1], result, seed), "run_id": run_id}
+    judged = judged_on_truth(seen, result, tips, params, seed)
+    row = {**store.plan_row(obj.name, name, pair[0], pair[1], result, seed), "run_id": run_id,
+           **perception_columns(seen, result, judged)}
     stab: list[dict[str, Any]] = []
     rob: list[dict[str, Any]] = []
-    if result.feasible:
-        stab, rob = score_grasp(mesh, result, *tips, obj.name, name, params, seed)
+    scored, mesh = scored_on(seen, result, judged)
+    if result.feasible and scored is not None:
+        stab, rob = score_grasp(mesh, scored, *tips, obj.name, name, params, seed)
     return {"plans": store.rows_table("plans", [row]),
             "plan_points": store.rows_table("plan_points",
                                             store.plan_points_rows(obj.name, name, result)),
@@ -186,15 +196,58 @@ def plan_pair(mesh: Any, too_large: str, designs: Mapping[str, Design], obj: Cat
             "robustness": store.rows_table("robustness", rob)}
 
 
-def _too_large(mesh: Any, params: EvaluateParams) -> str:
+def judged_on_truth(seen: Perceived, result: Any, tips: tuple[Design, Design],
+                    params: EvaluateParams, seed: int) -> OnTruth | None:
+    """A plan made from a cloud, judged on the object's true mesh (None: a mesh's plan, which
+    is its own truth, a cloud file with no truth, or no grasp)."""
+    if result.best is None or seen.truth is None or seen.observed is None:
+        return None
+    return judge(seen.truth, result.best, *tips, params.planner, rng=seed)
+
+
+def perception_columns(seen: Perceived, result: Any, judged: OnTruth | None
+                       ) -> dict[str, Any]:
+    """The ``plans`` columns on how the object was seen and how its grasp fares on the true
+    mesh (a mesh's plan is its own truth: the columns repeat its figures)."""
+    out: dict[str, Any] = {"perception": seen.perception, "truth_touched": None,
+                           "truth_rms_mm": None, "truth_collision_free": None,
+                           "truth_clearance": None, "truth_shift_mm": None}
+    best = result.best
+    if best is not None and seen.observed is None:
+        return {**out, "truth_touched": True, "truth_rms_mm": rms_mm(best.cost, fingers=2),
+                "truth_collision_free": best.collision_free, "truth_clearance": best.clearance,
+                "truth_shift_mm": 0.0}
+    if judged is None:
+        return out
+    if not judged.touched:
+        return {**out, "truth_touched": False}
+    return {**out, "truth_touched": True,
+            "truth_rms_mm": rms_mm(judged.cost, fingers=2) if np.isfinite(judged.cost) else None,
+            "truth_collision_free": judged.collision_free, "truth_clearance": judged.clearance,
+            "truth_shift_mm": judged.shift * 1e3}
+
+
+def scored_on(seen: Perceived, result: Any, judged: OnTruth | None) -> tuple[Any, Any]:
+    """The plan the stability model scores and the mesh it scores it on: a mesh's plan on the
+    mesh, a cloud file's on its Poisson surface, a scan's moved onto the true contacts on the
+    truth (None, None where its fingers met nothing of the truth)."""
+    if seen.observed is None or seen.truth is None:
+        return result, seen.solid
+    if judged is None or not judged.touched:
+        return None, None
+    return on_true_contacts(result, judged), seen.truth
+
+
+def _too_large(seen: Perceived, params: EvaluateParams) -> str:
     """Why no grasp of the gripper can exist on the object ("" when one may): a convex object
-    wider in every direction than the gripper opens (:func:`tipforge.gripper.width_lower_bound`)."""
+    wider in every direction than the gripper opens (:func:`tipforge.gripper.width_lower_bound`;
+    asked of meshes only: a cloud's solid holds unseen space)."""
     from tipforge.gripper import width_lower_bound
 
     grip = params.planner.gripper
-    if grip is None:
+    if grip is None or seen.observed is not None:
         return ""
-    width = width_lower_bound(mesh)
+    width = width_lower_bound(seen.solid)
     if width is None or width <= grip.opening_max:
         return ""
     return (f"object wider than gripper {grip.name!r} opens, in every direction: at least "
@@ -221,7 +274,9 @@ def _unplanned_tables(obj: CatalogObject, pair: tuple[str, str], params: Evaluat
                          gripper=None if params.planner.gripper is None
                          else params.planner.gripper.name)
     tables = {t: store.rows_table(t, []) for t in PLAN_TABLES}
-    tables["plans"] = store.rows_table("plans", [{**row, "run_id": run_id}])
+    unseen = {"perception": perception_of(obj), "truth_touched": None, "truth_rms_mm": None,
+              "truth_collision_free": None, "truth_clearance": None, "truth_shift_mm": None}
+    tables["plans"] = store.rows_table("plans", [{**row, "run_id": run_id, **unseen}])
     return tables
 
 

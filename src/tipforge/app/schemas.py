@@ -140,6 +140,12 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("seed", pa.int64(), False),
         ("run_id", pa.string(), False),
         ("benchmark", pa.string(), True),
+        ("perception", pa.string(), False),
+        ("truth_touched", pa.bool_(), True),
+        ("truth_rms_mm", pa.float64(), True),
+        ("truth_collision_free", pa.bool_(), True),
+        ("truth_clearance", pa.float64(), True),
+        ("truth_shift_mm", pa.float64(), True),
         doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
             "(no candidate passed the feasibility tests and the gripper's check), 'too large' "
             "(a convex object wider in every direction than the gripper opens: not planned), "
@@ -154,7 +160,12 @@ SCHEMAS: dict[str, pa.Schema] = {
             "rigid bodies, negative within the tolerance) the gripper's check; per-level counts "
             "as lists (pairs that passed the feasibility tests in feasible_lines, candidates "
             "the gripper's check refused in rejected); run_id names the run that computed the "
-            "row (a re-run that reused it keeps the original's).",
+            "row (a re-run that reused it keeps the original's); perception how the planner "
+            "saw the object ('mesh', 'cloud' for a point cloud file, 'N views' for a simulated "
+            "partial scan); the truth_ columns judge the grasp on the object's true mesh where "
+            "one is known (a mesh's plan repeats its own figures): whether both closing "
+            "fingers met it (truth_touched), the RMS residual there, the gripper's check "
+            "against it and its clearance (m), and how far the contacts moved onto it (mm).",
     ),
     "stability": _schema(
         ("object", pa.string(), False),
