@@ -6,8 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tipforge.catalog import load_catalog, shipped_catalog
+from tipforge.catalog import CloudFile, load_catalog, shipped_catalog
 from tipforge.errors import CatalogError, GeometryError
+from tipforge.scans import ScanSpec
 from tipforge.shapes import build_mesh
 
 from .conftest import SHARED_MESHES, needs_shared_meshes
@@ -75,7 +76,9 @@ def test_good_catalog_loads(tmp_path):
         (GOOD.replace("shape: {type: box, extents: [0.04, 0.04, 0.04]}",
                       "mesh: {path: /etc/passwd}"), r"absolute"),
         (GOOD.replace("    grasps:", "    mesh: {path: x.stl}\n    grasps:"),
-         r"exactly one of 'shape' or 'mesh'"),
+         r"exactly one of 'shape', 'mesh' or 'cloud', got 'shape' and 'mesh'"),
+        (GOOD.replace("extents: [0.04, 0.04, 0.04]", "extents: [0.04, 1" + "0" * 400 + ", 1]"),
+         r"shape\.extents\[1\]: expected a finite number"),
         (GOOD + GOOD.split("objects:\n")[1], r"'b' repeats"),
         ("catalog: t\nobjects: []\n", r"non-empty list of objects"),
         ("catalog: [unclosed\n", r"not valid YAML"),
@@ -87,6 +90,102 @@ def test_bad_catalogs_name_file_entry_and_key(tmp_path, text, message):
     with pytest.raises(CatalogError, match=message) as info:
         load_catalog(path)
     assert str(path) in str(info.value)
+
+
+BOX = "shape: {type: box, extents: [0.04, 0.04, 0.04]}"
+
+
+def write_cloud(path: Path, last: str = "0 0 1") -> Path:
+    """A three-point ASCII PLY file (the catalog checks the path; tipforge.sampling reads the
+    points, tests/test_sampling.py)."""
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                    f"property float z\nend_header\n1 0 0\n0 1 0\n{last}\n")
+    return path
+
+
+def test_cloud_and_views_entries_load(tmp_path):
+    (tmp_path / "scans").mkdir()
+    write_cloud(tmp_path / "scans" / "part.ply")
+    path = write(tmp_path, GOOD.replace(BOX, "cloud: {path: scans/part.ply, scale: 0.001}")
+                 + GOOD.split("objects:\n")[1].replace("name: b", "name: seen").replace(
+                     BOX, BOX + "\n    views: {count: 2, noise: 0.001, seed: 3, distance: 0.4, "
+                     "elevation_deg: 20, fov_deg: 50}"))
+    cat = load_catalog(path)
+    cloud = cat["b"]
+    assert cloud.cloud == CloudFile(path=(tmp_path / "scans" / "part.ply").resolve(),
+                                   scale=0.001)
+    assert cloud.shape is None and cloud.mesh is None and cloud.views is None
+    seen = cat["seen"]
+    assert seen.cloud is None and seen.shape is not None
+    assert seen.views == ScanSpec(views=2, noise=0.001, seed=3, distance=0.4,
+                                  elevation_deg=20, fov_deg=50)
+    # only the count is required; the rest are ScanSpec's defaults
+    minimal = load_catalog(write(tmp_path, GOOD.replace(BOX, BOX + "\n    views: {count: 1}"),
+                                 "minimal.yaml"))
+    assert minimal["b"].views == ScanSpec(views=1)
+    # the digest covers the cloud file's bytes, not only the catalog's
+    before = cat.digest
+    write_cloud(tmp_path / "scans" / "part.ply", "0 0 2")
+    assert load_catalog(path).digest != before
+
+
+CLOUD = GOOD.replace(BOX, "cloud: {path: part.ply}")
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (CLOUD.replace("part.ply", "part.xyz"),
+         r"\('b'\)\.cloud\.path: expected a \.ply or \.pcd point cloud file, got 'part\.xyz'$"),
+        (CLOUD.replace("    grasps:", "    mesh: {path: x.stl}\n    grasps:"),
+         r"\('b'\): expected exactly one of 'shape', 'mesh' or 'cloud', got 'mesh' and 'cloud'"),
+        (GOOD.replace(BOX, "description: nothing to see"),
+         r"\('b'\): expected exactly one of 'shape', 'mesh' or 'cloud', got none"),
+        (CLOUD.replace("    grasps:", "    views: {count: 2}\n    grasps:"),
+         r"\('b'\)\.views: expected 'views' \(a simulated scan\) on a 'shape' or a 'mesh' "
+         r"only"),
+        (CLOUD.replace("{path: part.ply}", "{scale: 0.001}"),
+         r"\('b'\)\.cloud: missing required key 'path'"),
+        (CLOUD.replace("part.ply", "gone.ply"),
+         r"\.cloud\.path: point cloud file 'gone\.ply' does not exist"),
+        (CLOUD.replace("{path: part.ply}", "{path: part.ply, scale: 0}"),
+         r"\.cloud\.scale: expected a number > 0, got 0"),
+        (CLOUD.replace("{path: part.ply}", "{path: part.ply, colour: red}"),
+         r"\.cloud: unknown key 'colour'"),
+        (GOOD.replace(BOX, BOX + "\n    views: {count: 0}"),
+         r"\.views: expected views to be a count in 1\.\.8, got 0$"),
+        (GOOD.replace(BOX, BOX + "\n    views: {count: 9}"),
+         r"\.views: expected views to be a count in 1\.\.8, got 9$"),
+        (GOOD.replace(BOX, BOX + "\n    views: {count: 1.5}"),
+         r"\.views: expected views to be a count in 1\.\.8, got 1\.5$"),
+        (GOOD.replace(BOX, BOX + "\n    views: {count: 2, noise: -1}"),
+         r"\.views: expected noise ≥ 0 m, got -1$"),
+        (GOOD.replace(BOX, BOX + "\n    views: {count: 2, noise: " + "x" * 500 + "}"),
+         r"\.views\.noise: expected a number, got 'x+\.\.\.x+'$"),
+        (GOOD.replace(BOX, BOX + "\n    views: {count: 2, zoom: 3}"),
+         r"\.views: unknown key 'zoom' \(allowed: count, distance, elevation_deg, fov_deg, "
+         r"noise, seed\)$"),
+        (GOOD.replace(BOX, BOX + "\n    views: {noise: 0.001}"),
+         r"\.views: missing required key 'count'$"),
+        (GOOD.replace(BOX, BOX + "\n    views: 2"),
+         r"\.views: expected a mapping, got int 2$"),
+    ],
+)
+def test_bad_cloud_and_views_entries_name_the_key(tmp_path, text, message):
+    write_cloud(tmp_path / "part.ply")
+    (tmp_path / "x.stl").write_text("solid x\nendsolid x\n")
+    path = write(tmp_path, text)
+    with pytest.raises(CatalogError, match=message) as info:
+        load_catalog(path)
+    assert str(info.value).startswith(f"{path}: objects[0] ('b')")
+    assert len(str(info.value).splitlines()) == 1
+
+
+def test_a_cloud_link_is_judged_by_its_target(tmp_path):
+    write_cloud(tmp_path / "points.xyz")
+    (tmp_path / "part.ply").symlink_to(tmp_path / "points.xyz")
+    with pytest.raises(CatalogError, match=r"got 'part\.ply' \(resolved to .*points\.xyz'\)"):
+        load_catalog(write(tmp_path, CLOUD))
 
 
 def test_missing_catalog_file(tmp_path):

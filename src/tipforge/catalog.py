@@ -1,4 +1,4 @@
-"""Catalog files: objects (procedural shapes or mesh files) and their example grasps.
+"""Catalog files: objects (procedural shapes, mesh or point cloud files) and example grasps.
 
 A catalog is a YAML file checked against a schema at load time: unknown keys are refused and
 every error names the file, the entry and the key. Layout::
@@ -12,6 +12,8 @@ every error names the file, the entry and the key. Layout::
         mass: 0.25                    # optional (kg): the load it must be held against
         shape: {type: box, extents: [0.04, 0.04, 0.04]}     # or:
         # mesh: {path: meshes/part.stl, scale: 0.001}       # relative to the catalog file
+        # cloud: {path: scans/part.ply, scale: 0.001}       # a .ply or .pcd point cloud file
+        views: {count: 2, noise: 0.001}    # optional, shape or mesh: seen as a partial scan
         grasps:                       # training objects only
           - name: corners
             why: ...                  # optional: why the contacts are where they are
@@ -24,6 +26,9 @@ every error names the file, the entry and the key. Layout::
 Shape types and their parameters (metres, degrees) are listed in ``SHAPES``; every shape may
 carry ``translate: [x, y, z]`` and ``rotate: {axis: [x, y, z], degrees: a}``; ``union``,
 ``difference`` and ``intersection`` combine ``parts`` (booleans by manifold3d).
+``views`` takes ``count`` (required), ``noise``, ``seed``, ``distance``, ``elevation_deg`` and
+``fov_deg``: the fields of :class:`tipforge.scans.ScanSpec` (``count`` is its ``views``), which
+checks their ranges.
 Paths resolve relative to the catalog file and may not escape its folder (or ``root``).
 """
 
@@ -35,11 +40,14 @@ import reprlib
 import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from tipforge.errors import CatalogError
+from tipforge.errors import CatalogError, GeometryError
+
+if TYPE_CHECKING:  # imported where it is used: see _views
+    from tipforge.scans import ScanSpec
 
 #: Largest catalog file read: catalogs are small text files (the shipped ones are a few kB; ten
 #: thousand objects fit in about 2 MB), and a bigger file is not a catalog.
@@ -160,9 +168,25 @@ class MeshFile:
     scale: float = 1.0
 
 
+#: Point cloud formats: the ones :func:`tipforge.sampling.load_point_cloud` reads (open3d tells
+#: the format by the suffix).
+CLOUD_SUFFIXES = (".ply", ".pcd")
+
+
+@dataclass(frozen=True)
+class CloudFile:
+    """A point cloud file (PLY or PCD, with or without normals) and the scale that brings it to
+    metres."""
+
+    path: Path
+    scale: float = 1.0
+
+
 @dataclass(frozen=True)
 class CatalogObject:
-    """An object: a procedural ``shape`` (a validated dict) or a ``mesh`` file, and grasps."""
+    """An object: a procedural ``shape`` (a validated dict), a ``mesh`` file or a ``cloud``
+    file (exactly one), and grasps; a shape or a mesh may be seen as a simulated partial scan
+    (``views``)."""
 
     name: str
     shape: dict[str, Any] | None
@@ -171,6 +195,9 @@ class CatalogObject:
     description: str = ""
     #: kg, where the catalog states it (:func:`tipforge.coverage.object_load`)
     mass: float | None = None
+    cloud: CloudFile | None = None
+    #: the cameras of the simulated partial scan the object is seen as, where it is one
+    views: ScanSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -225,7 +252,10 @@ def _mapping(value: Any, ctx: _Ctx, allowed: set[str], required: set[str]) -> di
 def _number(value: Any, ctx: _Ctx, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ctx.fail(f"expected a number, got {show(value)}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer literal beyond float's range
+        raise ctx.fail(f"expected a finite number, got {show(value)}") from None
     if v != v or v in (float("inf"), float("-inf")):
         raise ctx.fail(f"expected a finite number, got {show(value)}")
     if positive and v <= 0:
@@ -347,6 +377,43 @@ def _resolve(raw: Any, ctx: _Ctx, base: Path, root: Path, what: str = "mesh file
     return resolved
 
 
+def _cloud(value: Any, ctx: _Ctx, base: Path, root: Path) -> CloudFile:
+    c = _mapping(value, ctx, {"path", "scale"}, {"path"})
+    pc = ctx.at("path")
+    text = _text(c["path"], pc)
+    expected = f"expected a {' or '.join(CLOUD_SUFFIXES)} point cloud file, got {show(text)}"
+    # the written name first (a wrong suffix is the message whether the file exists or not),
+    # then the file it resolves to: a link's target is what open3d opens and tells the format of
+    if Path(text).suffix.lower() not in CLOUD_SUFFIXES:
+        raise pc.fail(expected)
+    path = _resolve(text, pc, base, root, "point cloud file")
+    if path.suffix.lower() not in CLOUD_SUFFIXES:
+        raise pc.fail(f"{expected} (resolved to {str(path)!r})")
+    return CloudFile(path=path,
+                     scale=_number(c.get("scale", 1.0), ctx.at("scale"), positive=True))
+
+
+#: Keys of ``views`` and the :class:`tipforge.scans.ScanSpec` fields they set.
+VIEW_KEYS = {"count": "views", "noise": "noise", "seed": "seed", "distance": "distance",
+             "elevation_deg": "elevation_deg", "fov_deg": "fov_deg"}
+
+
+def _views(value: Any, ctx: _Ctx) -> ScanSpec:
+    """The scan ``views`` asks for. The keys' types are checked here (messages bounded by
+    ``show``); their ranges by ``ScanSpec`` itself, the one place that knows them."""
+    # imported here: tipforge.scans brings numpy and trimesh, and `import cli` (which loads
+    # catalogs) must stay light (tests/test_cli.py)
+    from tipforge.scans import ScanSpec
+
+    v = _mapping(value, ctx, set(VIEW_KEYS), {"count"})
+    for key in v:
+        _number(v[key], ctx.at(key))
+    try:
+        return ScanSpec(**{field: v[key] for key, field in VIEW_KEYS.items() if key in v})
+    except GeometryError as exc:  # "scan: expected ...": the key already says where
+        raise ctx.fail(str(exc).removeprefix("scan: ")) from None
+
+
 def _contact(value: Any, ctx: _Ctx) -> Contact:
     v = _mapping(value, ctx, {"point", "pointing", "label", "normal"},
                  {"point", "pointing", "label"})
@@ -377,12 +444,17 @@ def _grasp(value: Any, ctx: _Ctx) -> Grasp:
 
 
 def _object(value: Any, ctx: _Ctx, base: Path, root: Path) -> CatalogObject:
-    v = _mapping(value, ctx, {"name", "description", "shape", "mesh", "grasps", "mass"},
-                 {"name"})
+    v = _mapping(value, ctx, {"name", "description", "shape", "mesh", "cloud", "views",
+                              "grasps", "mass"}, {"name"})
     name = _name(v["name"], ctx.at("name"))
     ctx = _Ctx(ctx.file, f"{ctx.where} ({show(name)})")
-    if ("shape" in v) == ("mesh" in v):
-        raise ctx.fail("expected exactly one of 'shape' or 'mesh'")
+    kinds = [k for k in ("shape", "mesh", "cloud") if k in v]
+    if len(kinds) != 1:
+        raise ctx.fail(f"expected exactly one of 'shape', 'mesh' or 'cloud', got "
+                       f"{' and '.join(map(repr, kinds)) or 'none'}")
+    if "views" in v and "cloud" in v:
+        raise ctx.at("views").fail("expected 'views' (a simulated scan) on a 'shape' or a "
+                                   "'mesh' only: a 'cloud' is a scan already")
     shape = _shape(v["shape"], ctx.at("shape")) if "shape" in v else None
     mesh = None
     if "mesh" in v:
@@ -392,6 +464,8 @@ def _object(value: Any, ctx: _Ctx, base: Path, root: Path) -> CatalogObject:
             path=_resolve(m["path"], mc.at("path"), base, root),
             scale=_number(m.get("scale", 1.0), mc.at("scale"), positive=True),
         )
+    cloud = _cloud(v["cloud"], ctx.at("cloud"), base, root) if "cloud" in v else None
+    views = _views(v["views"], ctx.at("views")) if "views" in v else None
     grasps_raw = v.get("grasps", [])
     if not isinstance(grasps_raw, list):
         raise ctx.at("grasps").fail(f"expected a list of grasps, got {show(grasps_raw)}")
@@ -402,7 +476,8 @@ def _object(value: Any, ctx: _Ctx, base: Path, root: Path) -> CatalogObject:
     mass = _number(v["mass"], ctx.at("mass"), positive=True) if "mass" in v else None
     return CatalogObject(name=name, shape=shape, mesh=mesh, grasps=grasps,
                          description=_description(v.get("description", ""),
-                                                  ctx.at("description")), mass=mass)
+                                                  ctx.at("description")), mass=mass,
+                         cloud=cloud, views=views)
 
 
 def load_catalog(path: str | Path, root: str | Path | None = None) -> Catalog:
@@ -411,8 +486,8 @@ def load_catalog(path: str | Path, root: str | Path | None = None) -> Catalog:
     Parameters
     ----------
     path : the YAML file.
-    root : the folder that mesh paths may not escape; default the catalog file's own folder.
-        (Test catalogs that point at shared test meshes pass a wider root.)
+    root : the folder that mesh and point cloud paths may not escape; default the catalog file's
+        own folder. (Test catalogs that point at shared test meshes pass a wider root.)
 
     Raises
     ------
@@ -444,8 +519,9 @@ def load_catalog(path: str | Path, root: str | Path | None = None) -> Catalog:
                if "gripper" in top else None)
     digest = hashlib.sha256(raw_bytes)
     for o in objects:
-        if o.mesh is not None:
-            digest.update(o.mesh.path.read_bytes())
+        for data in (o.mesh, o.cloud):
+            if data is not None:
+                digest.update(data.path.read_bytes())
     if gripper is not None:
         digest.update(gripper.read_bytes())
     return Catalog(name=_name(top["catalog"], ctx.at("catalog")), path=file, objects=objects,

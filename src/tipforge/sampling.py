@@ -7,8 +7,14 @@ whatever the object's size.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import re
+import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TextIO
 
 import numpy as np
 import trimesh
@@ -134,35 +140,176 @@ def check_cloud(points: ArrayLike, name: str = "point cloud") -> FloatArray:
     return p
 
 
-def load_point_cloud(path: str | Path, orient_towards_outside: bool = True) -> PointCloud:
-    """Read a PLY or PCD point cloud through open3d.
+#: One cloud file read at a time: a read's open3d log is caught by swapping ``sys.stdout``, which
+#: every thread shares (see _read_cloud).
+_READ_LOCK = threading.Lock()
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+#: open3d's "[Open3D WARNING] " tag and the "(function signature) file.cpp:19: " of its errors
+_OPEN3D_PREFIX = re.compile(r"\[Open3D \w+\]\s*(?:\(.*\)\s+\S+:\d+:\s*)?")
+
+
+def _open3d_message(text: str) -> str:
+    """open3d's log or error text as one bounded line: colours and source locations dropped."""
+    lines = (_OPEN3D_PREFIX.sub("", _ANSI.sub("", line)).strip() for line in text.splitlines())
+    message = "; ".join(line for line in lines if line)
+    return message if len(message) <= 200 else message[:197] + "..."
+
+
+class _ThreadLog(io.StringIO):
+    """``sys.stdout`` while one thread reads a file: that thread's writes are kept, every other
+    thread's go on to the stream it replaces."""
+
+    def __init__(self, stream: TextIO | None) -> None:
+        super().__init__()
+        self.stream, self.thread = stream, threading.get_ident()
+
+    def write(self, text: str) -> int:
+        if threading.get_ident() == self.thread:
+            return super().write(text)
+        return self.stream.write(text) if self.stream is not None else len(text)
+
+    def flush(self) -> None:
+        if self.stream is not None:
+            self.stream.flush()
+
+
+def _read_cloud(path: Path) -> tuple[Any, str]:
+    """open3d's cloud of the file and what open3d warned while reading it ("" when nothing).
+
+    open3d's reader returns a cloud whatever happened: empty when it cannot parse the header,
+    and, when the data ends early or a value does not parse, one of the declared size whose
+    unread points are uninitialised memory (finite garbage, no check on the values can tell).
+    Only its log says so, which its Python binding prints through ``sys.stdout``: caught here,
+    at warning level whatever the verbosity is set to. Non-finite points are kept
+    (``remove_nan_points``, ``remove_infinite_points``) so that they are refused, not dropped.
+    """
+    import open3d as o3d  # heavy import (and needs libusb-1.0): only when files are read
+
+    with _READ_LOCK:
+        log = _ThreadLog(sys.stdout)
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Warning), \
+                contextlib.redirect_stdout(log):
+            cloud = o3d.io.read_point_cloud(path, remove_nan_points=False,
+                                            remove_infinite_points=False)
+    return cloud, _open3d_message(log.getvalue())
+
+
+def _ascii_pcd_problem(path: Path) -> str:
+    """What is wrong with the data of an ASCII PCD file, "" when nothing (or when it is no ASCII
+    PCD). open3d's ASCII PCD reader reports none of it: rows missing at the end leave points of
+    uninitialised memory, a row of too few values is skipped likewise, a word reads as 0."""
+    with path.open("rb") as file:
+        header: dict[str, list[str]] = {}
+        for raw in file:
+            key, _, rest = raw.decode("ascii", "replace").strip().partition(" ")
+            if key and not key.startswith("#"):
+                header[key.upper()] = rest.split()
+            if key.upper() == "DATA":
+                break
+        if header.get("DATA") != ["ascii"]:
+            return ""
+        try:
+            declared = int(header["POINTS"][0])
+            values = sum(int(c) for c in header.get("COUNT", ["1"] * len(header["FIELDS"])))
+        except (KeyError, IndexError, ValueError):
+            return ""  # a header open3d refuses itself
+        rows = 0
+        for raw in file:
+            tokens = raw.split()
+            if not tokens:
+                continue
+            rows += 1
+            if len(tokens) != values:
+                return f"data row {rows} holds {len(tokens)} values, the header declares {values}"
+            try:
+                for token in tokens:
+                    float(token)
+            except ValueError:
+                word = token[:20].decode("ascii", "replace")
+                return f"data row {rows} holds {word!r}, not a number"
+    if rows != declared:
+        return f"{rows} data rows where the header declares POINTS {declared}"
+    return ""
+
+
+def load_point_cloud(path: str | Path, orient_towards_outside: bool = True,
+                     scale: float = 1.0) -> PointCloud:
+    """Read a PLY or PCD point cloud through open3d; its points multiplied by ``scale`` (> 0:
+    what brings the file's unit to metres).
 
     When the file carries no normals they are estimated (open3d hybrid KD-tree search, radius
     ``NORMAL_ESTIMATION_RADIUS_SPACINGS`` × the median point spacing, at most
     ``NORMAL_ESTIMATION_NEIGHBOURS`` neighbours), made consistent over the cloud by open3d's
     tangent-plane propagation, and then flipped as a whole if most of them point towards the
     centroid (a closed object's outward normals point away from it).
+
+    Raises
+    ------
+    GeometryError in one line naming the file: no such file, not .ply or .pcd, a file open3d
+    cannot read (or not to its end), no points, non-finite coordinates, fewer than two points,
+    all points at one place, normals in the file that are not finite non-zero vectors, or
+    normals that cannot be estimated and oriented (too few points, or all in one plane).
     """
-    import open3d as o3d  # heavy import (and needs libusb-1.0): only when files are read
+    import open3d as o3d
 
     p = Path(path)
+    name = f"point cloud {str(p)!r}"
+    if not isinstance(scale, int | float) or isinstance(scale, bool) or not np.isfinite(scale) \
+            or not scale > 0:
+        raise GeometryError(f"{name}: expected a scale > 0, got {scale!r}")
     if not p.is_file():
         raise GeometryError(f"Point cloud file {str(p)!r} does not exist")
-    if p.suffix.lower() not in {".ply", ".pcd"}:
+    if p.suffix.lower() not in {".ply", ".pcd"}:  # catalog.CLOUD_SUFFIXES
         raise GeometryError(f"Expected a .ply or .pcd point cloud, got {p.name!r}")
-    cloud = o3d.io.read_point_cloud(p)
-    points = check_cloud(np.asarray(cloud.points, dtype=np.float64), repr(str(p)))
-    if not cloud.has_normals():
+    cloud, warned = _read_cloud(p)
+    raw = np.asarray(cloud.points, dtype=np.float64)
+    if len(raw) == 0:
+        why = f" (open3d: {warned})" if warned else ""
+        raise GeometryError(f"{name} holds no readable points{why}")
+    if warned:
+        raise GeometryError(f"{name}: open3d could not read it to its end (open3d: {warned}): "
+                            f"a truncated or malformed file; its {len(raw)} points are not "
+                            f"all from the file")
+    damaged = _ascii_pcd_problem(p) if p.suffix.lower() == ".pcd" else ""
+    if damaged:
+        raise GeometryError(f"{name}: a damaged ASCII PCD file ({damaged}): open3d's "
+                            f"{len(raw)} points are not all from the file")
+    bad = ~np.all(np.isfinite(raw), axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise GeometryError(f"{name}: {int(bad.sum())} of its {len(raw)} points have non-finite "
+                            f"coordinates (the first: {raw[first].tolist()} at point {first})")
+    # scaled before the checks: a scale can take points beyond float's range or to one place
+    points = check_cloud(raw * float(scale), name)
+    cloud.points = o3d.utility.Vector3dVector(points)
+    if cloud.has_normals():
+        normals = np.asarray(cloud.normals, dtype=np.float64)
+        length = np.linalg.norm(normals, axis=1)
+        unusable = ~(np.isfinite(length) & (length > 0))
+        if unusable.any():
+            raise GeometryError(f"{name}: {int(unusable.sum())} of its {len(normals)} normals "
+                                f"are not finite non-zero vectors (the first at point "
+                                f"{int(np.flatnonzero(unusable)[0])})")
+    else:
         spacing = float(np.median(np.asarray(cloud.compute_nearest_neighbor_distance())))
-        if not spacing > 0.0:  # duplicated points: open3d's neighbour is the point itself
-            raise GeometryError(f"Point cloud {str(p)!r} has coincident points only")
+        if not spacing > 0.0:  # open3d's nearest neighbour of a repeated point is its twin
+            raise GeometryError(f"{name}: most of its {len(points)} points repeat another one "
+                                f"exactly (median spacing 0): no neighbourhood to estimate "
+                                f"normals from; remove the duplicates")
         radius = NORMAL_ESTIMATION_RADIUS_SPACINGS * spacing
         cloud.estimate_normals(
             o3d.geometry.KDTreeSearchParamHybrid(
                 radius=radius, max_nn=NORMAL_ESTIMATION_NEIGHBOURS
             )
         )
-        cloud.orient_normals_consistent_tangent_plane(NORMAL_ESTIMATION_NEIGHBOURS // 2)
+        try:
+            cloud.orient_normals_consistent_tangent_plane(NORMAL_ESTIMATION_NEIGHBOURS // 2)
+        except RuntimeError as exc:  # its Delaunay graph needs ≥ 4 points, not in one plane
+            why = _open3d_message(str(exc)).split(". ")[0]  # Qhull's advice on options follows
+            raise GeometryError(
+                f"{name}: its {len(points)} points give no consistent normal orientation "
+                f"(open3d: {why}): too few, or all in one plane or on one line; store normals "
+                f"in the file") from None
     normals = np.asarray(cloud.normals, dtype=np.float64)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
     if orient_towards_outside:
