@@ -67,20 +67,24 @@ def catalog_check(
     """Validate catalog files and build every object's mesh."""
     with command():
         from tipforge.gripper import GripperSpec, load_gripper, width_lower_bound
-        from tipforge.shapes import build_mesh
+        from tipforge.perception import perceive_object
 
         for path in paths or [shipped_catalog("training"), shipped_catalog("benchmark")]:
             cat = load_catalog(path)
             grip = GripperSpec() if cat.gripper is None else load_gripper(cat.gripper)
             for obj in cat.objects:
-                mesh = build_mesh(obj)
+                seen = perceive_object(obj)
+                mesh = seen.solid if seen.truth is None else seen.truth
                 width = width_lower_bound(mesh)
                 fits = ("" if width is None or width <= grip.opening_max else
                         f", too large for gripper {grip.name!r} (at least {width * 1e3:.1f} mm "
                         f"wide in every direction, it opens {grip.opening_max * 1e3:.1f} mm)")
+                seen_as = ("" if seen.observed is None else
+                           f", seen as {seen.perception}: {len(seen.observed.cloud)} points")
                 typer.echo(f"{cat.name}: {obj.name}: {len(mesh.faces)} faces, "
                            f"extents {[round(float(e), 4) for e in mesh.extents]} m, "
-                           f"watertight={mesh.is_watertight}, grasps={len(obj.grasps)}{fits}")
+                           f"watertight={mesh.is_watertight}, grasps={len(obj.grasps)}"
+                           f"{seen_as}{fits}")
             typer.echo(f"{path}: ok ({len(cat.objects)} objects)")
 
 

@@ -677,3 +677,80 @@ def test_a_second_benchmark_keeps_the_first_catalogs_rows(pipeline_run: Pipeline
     html = (run / "report.html").read_text()
     assert "evaluated on several benchmark catalogs" in html and "small (21 plans)" in html
     assert summary.evaluation_summary(RunView.load(run))["plans"] == 2
+
+
+MIXED_BENCHMARK = """catalog: mixed
+objects:
+  - name: box
+    shape: {type: box, extents: [0.04, 0.05, 0.06]}
+  - name: box seen from 2 views
+    shape: {type: box, extents: [0.04, 0.05, 0.06]}
+    views: {count: 2}
+  - name: box seen from 1 view
+    shape: {type: box, extents: [0.04, 0.05, 0.06]}
+    views: {count: 1}
+  - name: ball scan
+    cloud: {path: ball.ply, scale: 0.001}
+  - name: damaged scan
+    cloud: {path: damaged.ply}
+"""
+
+
+def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
+        pipeline_run: PipelineRun, tmp_path: Path):
+    import open3d as o3d
+    import trimesh
+
+    from tipforge.sampling import sample_surface
+
+    run = tmp_path / pipeline_run.run_dir.name
+    shutil.copytree(pipeline_run.run_dir, run)
+    ball = sample_surface(trimesh.creation.icosphere(4, radius=25.0), 2e-2,
+                          np.random.default_rng(0))  # in mm: the catalog scales it
+    o3d.io.write_point_cloud(str(tmp_path / "ball.ply"), o3d.geometry.PointCloud(
+        o3d.utility.Vector3dVector(ball.points)))  # no normals: estimated, outwards
+    (tmp_path / "damaged.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\n"
+                                           b"property float x\nproperty float y\n"
+                                           b"property float z\nend_header\n0 0 0\n1 nan 1\n")
+    (tmp_path / "mixed.yaml").write_text(MIXED_BENCHMARK)
+    result = CliRunner().invoke(app, ["evaluate", str(run), "--benchmark",
+                                      str(tmp_path / "mixed.yaml"), "--pair", "I-I",
+                                      *FLOW_EVALUATE_ARGS])
+    assert result.exit_code == 0, result.output
+    plans = store.read_table(run, "plans").to_pandas()
+    plans = plans[plans.benchmark == "mixed"].set_index(["object", "pair"])
+    seen = plans.perception.groupby(level=0).first().to_dict()
+    assert seen == {"box": "mesh", "box seen from 2 views": "2 views",
+                    "box seen from 1 view": "1 view", "ball scan": "cloud",
+                    "damaged scan": "cloud"}
+    two = plans.loc[("box seen from 2 views", "flat-flat")]
+    assert two.status == "ok" and two.truth_touched and two.truth_collision_free
+    assert two.truth_shift_mm < 1.0 and two.truth_rms_mm is not None
+    one = plans.loc[("box seen from 1 view", "flat-flat")]
+    assert one.status == "infeasible"
+    assert one.message.startswith("no grasp with both contacts on observed surface")
+    mesh = plans.loc[("box", "flat-flat")]
+    assert mesh.truth_rms_mm == mesh.rms_mm and mesh.truth_shift_mm == 0.0
+    ball_plan = plans.loc[("ball scan", "I-I")]
+    assert ball_plan.status == "ok" and pd_isnull(ball_plan.truth_rms_mm)  # no truth known
+    for pair in ("I-I", "flat-flat"):
+        bad = plans.loc[("damaged scan", pair)]
+        assert bad.status == "failed" and "damaged scan" in bad.message
+        assert "non-finite" in bad.message and "\n" not in bad.message
+    # the stability model scored the two-view plan on the true box
+    stab = store.read_table(run, "stability").to_pandas()
+    assert len(stab[(stab.object == "box seen from 2 views") & (stab.pair == "flat-flat")])
+    # a bad entry of such a catalog is one line, exit 2, and the run keeps its rows
+    (tmp_path / "bad.yaml").write_text(MIXED_BENCHMARK.replace("{count: 1}", "{count: 9}"))
+    result = CliRunner().invoke(app, ["evaluate", str(run), "--benchmark",
+                                      str(tmp_path / "bad.yaml"), "--pair", "I-I"])
+    assert result.exit_code == 2, result.output
+    (line,) = result.output.strip().splitlines()
+    assert "views" in line and "9" in line
+    assert len(store.read_table(run, "plans").to_pandas()) >= len(plans)
+
+
+def pd_isnull(value: Any) -> bool:
+    import pandas as pd
+
+    return bool(pd.isnull(value))

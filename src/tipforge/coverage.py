@@ -159,13 +159,13 @@ def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: flo
 def catalog_loads(objects: Any, rule: LoadRule) -> dict[str, ObjectLoad]:
     """Each catalog object's load under ``rule``, by name; a mesh is built only where the
     load comes from its volume."""
-    from tipforge.shapes import build_mesh
+    from tipforge.perception import object_mesh
 
     out = {}
     for obj in objects:
         needs_mesh = rule.load is None and obj.mass is None
         try:
-            out[obj.name] = object_load(obj, rule, build_mesh(obj) if needs_mesh else None)
+            out[obj.name] = object_load(obj, rule, object_mesh(obj) if needs_mesh else None)
         except TipforgeError as exc:  # a mesh that fails fails its plans too, which say why
             out[obj.name] = ObjectLoad(obj.name, None, None, f"no load: {exc}"[:200])
     return out

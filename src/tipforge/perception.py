@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 from tipforge.checks import FloatArray
 from tipforge.defaults import SAMPLING_DENSITY
 from tipforge.errors import GeometryError
-from tipforge.sampling import PointCloud, check_cloud
+from tipforge.sampling import PointCloud, check_cloud, sample_surface
 from tipforge.scans import Scan, pixels, simulate_scan, thinned
 
 #: A contact is observed within this many median point spacings of an observed point: 2 (a
@@ -51,6 +51,9 @@ OBSERVED_SPACINGS = 2.0
 #: The observed points around a contact that give its plane: within this many spacings (a
 #: noisy scan's points scatter about the surface; a few dozen of them average it out).
 PLANE_SPACINGS = 4.0
+#: The unseen surface a contact area may reach: within 25 mm of an observed point (the default
+#: pad box's depth, and more than its 14 mm half diagonal).
+UNSEEN_AREA_REACH = 0.025
 #: How far beyond the observed points unseen space counts as possibly occupied (m): 0.12, the
 #: farthest a body of a modelled gripper reaches from its contacts (Baxter's electric gripper:
 #: 44 mm blade reach and a 53 mm palm depth along the fingers, 53 mm half palm length across:
@@ -69,13 +72,24 @@ POISSON_DEPTH = 8
 @dataclass(frozen=True)
 class Observed:
     """What a sensor saw of an object: its ``cloud`` (points with outward normals), a KD-tree
-    of the points, the ``spacing`` (m) within which a contact counts as observed, and ``rule``,
-    how the unseen side was treated (said in the plan's note)."""
+    of the points, the ``spacing`` (m) within which a contact counts as observed, ``rule``, how
+    the unseen side was treated (said in the plan's note), and ``unseen``: samples of the
+    solid's surface where no point was seen, within ``UNSEEN_AREA_REACH`` of what was (a
+    contact area holds them, so a pad reaching over unseen surface is scored against the
+    outermost the object may be there, never against nothing)."""
 
     cloud: PointCloud
     tree: cKDTree
     spacing: float
     rule: str
+    unseen: PointCloud
+
+    @property
+    def area_cloud(self) -> PointCloud:
+        """The points contact areas are extracted from: the observed ones, then the unseen
+        surface's samples."""
+        return PointCloud(points=np.concatenate([self.cloud.points, self.unseen.points]),
+                          normals=np.concatenate([self.cloud.normals, self.unseen.normals]))
 
 
 @dataclass(frozen=True)
@@ -102,11 +116,19 @@ def point_spacing(points: FloatArray) -> float:
     return spacing
 
 
-def observed(cloud: PointCloud, rule: str) -> Observed:
-    """The :class:`Observed` of a cloud whose normals point outwards."""
+def observed(cloud: PointCloud, solid: trimesh.Trimesh, rule: str,
+             density: float = SAMPLING_DENSITY) -> Observed:
+    """The :class:`Observed` of a cloud whose normals point outwards, and the ``solid`` made
+    from it (its unseen surface sampled at ``density``, seeded: the same cloud gives the same
+    samples)."""
     check_cloud(cloud.points)
-    return Observed(cloud=cloud, tree=cKDTree(cloud.points),
-                    spacing=OBSERVED_SPACINGS * point_spacing(cloud.points), rule=rule)
+    tree = cKDTree(cloud.points)
+    spacing = OBSERVED_SPACINGS * point_spacing(cloud.points)
+    samples = sample_surface(solid, density, np.random.default_rng(0))
+    dist, _ = tree.query(samples.points, distance_upper_bound=UNSEEN_AREA_REACH)
+    far = (dist > spacing) & np.isfinite(dist)
+    return Observed(cloud=cloud, tree=tree, spacing=spacing, rule=rule,
+                    unseen=PointCloud(points=samples.points[far], normals=samples.normals[far]))
 
 
 def free_margin(scan: Scan, points: FloatArray) -> FloatArray:
@@ -130,8 +152,10 @@ def carved_solid(scan: Scan, reach: float = UNSEEN_REACH,
     Over a grid ``reach`` beyond the observed points' bounding box, at the finest cell that
     keeps it within ``max_cells`` (at least ``CARVE_CELL_MIN``), :func:`free_margin` clipped to
     two cells is the signed distance along the cameras' rays to the possibly occupied space;
-    marching cubes (scikit-image) at 0 gives its surface, sub-cell accurate where the object
-    was seen. The grid's border counts as free, so the solid is closed there."""
+    marching cubes (scikit-image) at twice the scan's depth noise σ gives its surface, sub-cell
+    accurate where the object was seen: a point counts as free only where a camera saw at
+    least 2σ past it (a noisy range that fell behind the surface does not carve into the
+    object). The grid's border counts as free, so the solid is closed there."""
     from skimage.measure import marching_cubes
 
     pts = scan.cloud.points
@@ -139,16 +163,17 @@ def carved_solid(scan: Scan, reach: float = UNSEEN_REACH,
     cell = max(CARVE_CELL_MIN, float(np.prod(hi - lo) / max_cells) ** (1 / 3))
     shape = tuple(int(n) for n in np.ceil((hi - lo) / cell).astype(np.int64) + 1)
     axes = [lo[i] + cell * np.arange(shape[i]) for i in range(3)]
-    clip = 2.0 * cell
+    level = 2.0 * scan.spec.noise
+    clip = 2.0 * cell + level
     field = np.empty(shape)
     gy, gz = np.meshgrid(axes[1], axes[2], indexing="ij")
     for i, x in enumerate(axes[0]):  # a slab at a time: memory bounded by one slab's points
         slab = np.column_stack([np.full(gy.size, x), gy.ravel(), gz.ravel()])
         field[i] = np.clip(free_margin(scan, slab), -clip, clip).reshape(gy.shape)
     # a value exactly at the level makes marching cubes emit degenerate triangles
-    field[field == 0.0] = 1e-3 * cell
+    field[field == level] = level + 1e-3 * cell
     padded = np.pad(field, 1, constant_values=clip)
-    verts, faces, _, _ = marching_cubes(padded, level=0.0, spacing=(cell, cell, cell))
+    verts, faces, _, _ = marching_cubes(padded, level=level, spacing=(cell, cell, cell))
     solid = trimesh.Trimesh(vertices=verts + (lo - cell), faces=faces, process=True)
     if solid.volume < 0:
         solid.invert()
@@ -182,7 +207,8 @@ def perceive_scan(scan: Scan, truth: trimesh.Trimesh | None = None) -> Perceived
     count = len(scan.eyes)
     rule = (f"seen from {views_label(count)}: contacts only on observed points, the space "
             f"hidden from every camera counted as occupied")
-    return Perceived(solid=carved_solid(scan), observed=observed(scan.cloud, rule),
+    solid = carved_solid(scan)
+    return Perceived(solid=solid, observed=observed(scan.cloud, solid, rule, scan.spec.density),
                      truth=truth, perception=views_label(count))
 
 
@@ -190,7 +216,8 @@ def perceive_cloud(cloud: PointCloud, truth: trimesh.Trimesh | None = None) -> P
     """A cloud file as the planner sees it: its Poisson surface and the file's points."""
     rule = ("a point cloud without camera poses, taken to cover the object: contacts only on "
             "its points, the gripper checked against its Poisson surface")
-    return Perceived(solid=poisson_solid(cloud), observed=observed(cloud, rule), truth=truth,
+    solid = poisson_solid(cloud)
+    return Perceived(solid=solid, observed=observed(cloud, solid, rule), truth=truth,
                      perception="cloud")
 
 

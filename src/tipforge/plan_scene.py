@@ -7,7 +7,7 @@ against the gripper and turn a scored candidate into a :class:`tipforge.grasp.Gr
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import Any
 
@@ -30,7 +30,7 @@ from tipforge.candidates import (
     solid_pairs,
 )
 from tipforge.checks import FloatArray
-from tipforge.collision import ObjectDistance
+from tipforge.collision import CELL_MIN, ObjectDistance
 from tipforge.contact import SCREEN_VOXEL, DifferenceTarget, HeightTable
 from tipforge.fingertip import Design
 from tipforge.grasp import Centre, Grasp
@@ -100,7 +100,11 @@ def prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: Planner
     if a.tip != b.tip:
         raise PlannerError(f"Expected both fingertips to have the same pad box (the contact-area "
                            f"extraction box), got {a.tip} and {b.tip}")
-    cloud = sample_surface(mesh, params.density, rng) if observed is None else observed.cloud
+    if observed is None:
+        cloud = sample_surface(mesh, params.density, rng)
+    else:
+        cloud = observed.area_cloud
+        params = perceived_params(params)
     r = np.eye(3) if frame is None else np.asarray(frame, dtype=np.float64)
     if r.shape != (3, 3) or not np.allclose(r.T @ r, np.eye(3), atol=1e-9):
         raise PlannerError(f"Expected the search frame to be a rotation matrix, got {r.tolist()}")
@@ -116,11 +120,23 @@ def prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: Planner
                   matching=Matching(cloud=cloud, tree=tree, tip=a.tip, tips=(tips[0], tips[1]),
                                     min_points=params.min_points),
                   params=params, frame=r,
-                  com=centre_of_mass(mesh) if observed is None else cloud.points.mean(axis=0),
+                  com=(centre_of_mass(mesh) if observed is None
+                       else observed.cloud.points.mean(axis=0)),
                   standoffs=(0.0, 0.0) if g is None else (g.standoff(a), g.standoff(b)),
                   distance=None if g is None else ObjectDistance(
                       rays, bool(mesh.is_watertight and mesh.is_winding_consistent)),
                   accept=accept, observed=observed)
+
+
+def perceived_params(params: PlannerParams) -> PlannerParams:
+    """The planner's parameters on a perceived object: the gripper's bodies may not reach into
+    the solid beyond ``collision.CELL_MIN`` (the finest the check resolves), instead of the
+    gripper's tolerance: the solid is known only to within a carving cell where the object's
+    outline was seen, so the tolerance a body may touch a known mesh by is spent there."""
+    g = params.gripper
+    if g is None:
+        return params
+    return replace(params, gripper=replace(g, tolerance=min(g.tolerance, CELL_MIN)))
 
 
 # --- contact pairs and their feasibility ---------------------------------------------------------

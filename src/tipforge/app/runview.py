@@ -122,11 +122,13 @@ class RunView:
         return load_catalog(self.catalog_path)
 
     def mesh(self, obj_name: str) -> trimesh.Trimesh:
-        """The mesh of benchmark object ``obj_name``, built once."""
-        from tipforge.shapes import build_mesh
+        """The mesh of benchmark object ``obj_name``, built once: its true mesh (a scanned
+        entry's too), or a cloud file's Poisson surface
+        (:func:`tipforge.perception.object_mesh`)."""
+        from tipforge.perception import object_mesh
 
         if obj_name not in self._meshes:
-            self._meshes[obj_name] = build_mesh(self.catalog[obj_name])
+            self._meshes[obj_name] = object_mesh(self.catalog[obj_name])
         return self._meshes[obj_name]
 
     @cached_property
