@@ -35,6 +35,7 @@ from reports.sections import (
     dataset,
     fingertips,
     overview,
+    perception,
     physics,
     planning,
     primitives,
@@ -49,8 +50,8 @@ from tipforge.errors import StoreError
 __all__ = ["BUILD_MARK", "ForeignIndexError", "build_index", "build_report"]
 
 #: The page's sections, in order; each draws itself from the run's view.
-SECTIONS = (overview, primitives, fingertips, planning, dataset, stability, physics,
-            recommendation)
+SECTIONS = (overview, primitives, fingertips, planning, perception, dataset, stability,
+            physics, recommendation)
 
 
 def build_report(run_dir: str | Path) -> Path:
@@ -72,7 +73,10 @@ def build_report(run_dir: str | Path) -> Path:
             f"created {escape(view.manifest.created or '')}.</p>"
             '<nav><a href="#summary">summary</a><a href="#failures">failures</a>'
             '<a href="#primitives">primitives</a><a href="#fingertips">fingertips</a>'
-            '<a href="#planning">planning</a><a href="#dataset">dataset</a>'
+            '<a href="#planning">planning</a>'
+            + ('<a href="#perception">perception</a>'
+               if perception.shown(view.frame("plans")) else "")
+            + '<a href="#dataset">dataset</a>'
             '<a href="#stability">stability</a>'
             + ('<a href="#recommendation">recommendation</a>'
                if all(view.has(t) for t in ("coverage", "recommendation"))

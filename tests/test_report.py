@@ -306,3 +306,138 @@ def test_the_index_compares_any_two_runs(run_dir, tmp_path):
         pytest.approx([0.1] * int(feasible.sum()))
     assert [float(c) for c, f in zip(newest_oldest, feasible, strict=True) if f] == \
         pytest.approx([0.2] * int(feasible.sum()))
+
+
+#: A benchmark whose scanned entries repeat a full entry's shape (box, can) or have none (lone).
+PERCEPTION_CATALOG = f"""
+catalog: scanned
+objects:
+  - name: box
+    shape: {{type: box, extents: [0.04, 0.05, 0.06]}}
+  - name: box-2v
+    shape: {{type: box, extents: [0.04, 0.05, 0.06]}}
+  - name: box-1v
+    shape: {{type: box, extents: [0.04, 0.05, 0.06]}}
+  - name: can
+    shape: {{type: cylinder, radius: 0.03, height: 0.08}}
+  - name: can-2v
+    shape: {{type: cylinder, radius: 0.03, height: 0.08}}
+  - name: "{EVIL}"
+    shape: {{type: cylinder, radius: 0.03, height: 0.08}}
+  - name: lone-2v
+    shape: {{type: sphere, radius: 0.03}}
+"""
+
+#: The scans of the catalog above: entry -> cameras (the catalog's ``views: {{count: N}}``).
+PERCEPTION_VIEWS = {"box-2v": 2, "box-1v": 1, "can-2v": 2, EVIL: 1, "lone-2v": 2}
+
+
+def _plan_row(obj, pair, perception, truth, seconds, free=True):
+    """A ``plans`` row: a grasp with residual ``truth`` (mm) on the true mesh (None: no
+    grasp; free None: judged without a gripper or not on a mesh)."""
+    ok = truth is not None or perception == "cloud"
+    tip_a, tip_b = pair.split("-")
+    return {"object": obj, "pair": pair, "tip_a": tip_a, "tip_b": tip_b,
+            "status": "ok" if ok else "infeasible", "message": "", "feasible": ok,
+            "rms_mm": 0.5 if ok else None, "mode": "realistic",
+            "collision_free": True if ok else None,
+            "lines": [], "feasible_lines": [], "evaluated": [], "scored": [], "rejected": [],
+            "seconds": seconds, "seed": 0, "run_id": "run", "benchmark": None,
+            "perception": perception, "truth_touched": None if truth is None else True,
+            "truth_rms_mm": truth, "truth_collision_free": free if truth is not None else None}
+
+
+def _perception_run(tmp_path, rows, monkeypatch) -> Path:
+    """A run that evaluated :data:`PERCEPTION_CATALOG` into the plans ``rows``, its scanned
+    entries seen as :data:`PERCEPTION_VIEWS` says."""
+    from types import SimpleNamespace
+
+    from tipforge.app import runs
+    from tipforge.app.runview import RunView
+    from tipforge.catalog import load_catalog
+
+    path = tmp_path / "scanned.yaml"
+    path.write_text(PERCEPTION_CATALOG)
+    catalog = load_catalog(path)
+    run = tmp_path / "run"
+    runs.begin_stage(run, "evaluate", {}, {"benchmark": {"name": catalog.name,
+                                                         "path": str(path),
+                                                         "sha256": catalog.digest}}, seed=0)
+    runs.end_stage(run, "evaluate", "completed")
+    store.write_table(run, "plans", store.rows_table("plans", rows))
+    for name in ("plan_points", "stability", "robustness"):  # nothing pull-tested
+        store.write_table(run, name, store.rows_table(name, []))
+    # the catalog's scan entries as tipforge.catalog will give them (views, cloud)
+    objects = tuple(SimpleNamespace(name=o.name, shape=o.shape, mesh=o.mesh, cloud=None,
+                                    views=(SimpleNamespace(views=PERCEPTION_VIEWS[o.name])
+                                           if o.name in PERCEPTION_VIEWS else None))
+                    for o in catalog.objects)
+
+    class Scanned:  # the meshes are the real entries'
+        name, names = catalog.name, catalog.names
+
+        def __init__(self) -> None:
+            self.objects = objects
+
+        def __getitem__(self, name):
+            return catalog[name]
+
+    monkeypatch.setattr(RunView, "catalog", property(lambda self: Scanned()))
+    return run
+
+
+def test_the_perception_section_compares_scans_with_the_full_mesh(tmp_path, monkeypatch):
+    import pandas as pd
+
+    rows = []
+    for pair in ("flat-flat", "I-II"):
+        rows += [_plan_row("box", pair, "mesh", 1.0, 2.0),
+                 _plan_row("can", pair, "mesh", 2.0, 4.0),
+                 _plan_row("box-2v", pair, "2 views", 1.5, 6.0),
+                 _plan_row("can-2v", pair, "2 views", 5.0, 12.0),
+                 _plan_row("lone-2v", pair, "2 views", 0.5, 9.0),  # no full mesh: no ratio
+                 _plan_row("box-1v", pair, "1 view", None, 1.0),
+                 _plan_row(EVIL, pair, "1 view", 3.0, 3.0, free=False),
+                 _plan_row("scan.ply", pair, "cloud", None, 5.0)]  # a cloud file: no truth
+    run = _perception_run(tmp_path, rows, monkeypatch)
+    html = build_report(run).read_text()
+    assert '<h2 id="perception">What perception costs' in html
+    assert '<a href="#perception">perception</a>' in html
+    assert html.index('id="planning"') < html.index('id="perception"') < html.index(
+        'id="dataset"')
+    assert EVIL not in html and "&lt;img src=x onerror=alert(1)&gt;" in html
+    numbers = pd.read_csv(run / "report_data" / f"perception_{store.file_key('I-II')}.csv")
+    assert list(numbers.perception) == ["mesh", "2 views", "1 view", "cloud"]
+    by = numbers.set_index("perception")
+    # 2 views: box-2v 1.5 / 1.0 and can-2v 5.0 / 2.0 (lone-2v has no full mesh): median 2.0
+    assert by.loc["2 views", "median ratio to full mesh"] == pytest.approx(2.0)
+    assert by.loc["2 views", "median residual on truth (mm)"] == pytest.approx(1.5)
+    assert by.loc["mesh", "median ratio to full mesh"] == pytest.approx(1.0)
+    assert by.loc["1 view", "median ratio to full mesh"] == pytest.approx(1.5)  # 3.0 / 2.0
+    assert by.loc["1 view", "planned share"] == pytest.approx(0.5)
+    assert by.loc["1 view", "free share"] == pytest.approx(0.0)
+    assert by.loc["2 views", "free share"] == pytest.approx(1.0)
+    # seconds: 2 views' median 9 against the mesh plans' 3
+    assert by.loc["2 views", "seconds / mesh"] == pytest.approx(3.0)
+    assert pd.isna(by.loc["cloud", "free share"]) and by.loc["cloud", "planned share"] == 1.0
+    assert "no true mesh" in html
+    assert "full mesh vs 2 views vs 1 view vs cloud" in html
+    objects = pd.read_csv(run / "report_data" / "perception_objects.csv")
+    lone = objects[(objects.object == "lone-2v") & (objects.pair == "flat-flat")]
+    assert pd.isna(lone.ratio.iloc[0]) and pd.isna(lone["full mesh"].iloc[0])
+    assert set(objects[objects.object == EVIL]["full mesh"]) == {"can"}
+
+
+def test_a_mesh_only_run_has_no_perception_section(tmp_path, monkeypatch):
+    import pandas as pd
+
+    from reports.sections import perception
+
+    rows = [_plan_row("box", "flat-flat", "mesh", 1.0, 2.0),
+            _plan_row("can", "flat-flat", "mesh", None, 4.0)]
+    run = _perception_run(tmp_path, rows, monkeypatch)
+    html = build_report(run).read_text()
+    assert 'id="perception"' not in html and "#perception" not in html
+    assert not list((run / "report_data").glob("perception*")) if (
+        run / "report_data").exists() else True
+    assert not perception.shown(pd.DataFrame({"object": ["box"]}))  # a run from before it

@@ -140,6 +140,12 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("seed", pa.int64(), False),
         ("run_id", pa.string(), False),
         ("benchmark", pa.string(), True),
+        ("perception", pa.string(), False),
+        ("truth_touched", pa.bool_(), True),
+        ("truth_rms_mm", pa.float64(), True),
+        ("truth_collision_free", pa.bool_(), True),
+        ("truth_clearance", pa.float64(), True),
+        ("truth_shift_mm", pa.float64(), True),
         doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
             "(no candidate passed the feasibility tests and the gripper's check), 'too large' "
             "(a convex object wider in every direction than the gripper opens: not planned), "
@@ -291,11 +297,14 @@ DERIVED_COLUMNS: dict[tuple[str, str], Callable[[pa.Table], pa.Array]] = {
     ("design_residuals", "surface"): lambda t: pa.array(
         ["flat" if f == "flat" else "designed" for f in t.column("fingertip").to_pylist()],
         pa.string()),
+    # plans from before perception were planned on the catalog's meshes
+    ("plans", "perception"): lambda t: pa.array(["mesh"] * t.num_rows, pa.string()),
 }
 ADDED_COLUMNS = {
     "fingertips": ("lsq_objective", "starts", "start_spread"),
     "design_residuals": ("surface",),
-    "plans": ("benchmark",),
+    "plans": ("benchmark", "perception", "truth_touched", "truth_rms_mm",
+              "truth_collision_free", "truth_clearance", "truth_shift_mm"),
     "plan_points": ("benchmark",),
     "stability": ("equilibrium", "squeeze", "settled_mm", "settled_deg", "turn_deg",
                   "benchmark"),
