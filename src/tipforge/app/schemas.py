@@ -302,11 +302,14 @@ DERIVED_COLUMNS: dict[tuple[str, str], Callable[[pa.Table], pa.Array]] = {
     ("design_residuals", "surface"): lambda t: pa.array(
         ["flat" if f == "flat" else "designed" for f in t.column("fingertip").to_pylist()],
         pa.string()),
+    # plans from before perception were planned on the catalog's meshes
+    ("plans", "perception"): lambda t: pa.array(["mesh"] * t.num_rows, pa.string()),
 }
 ADDED_COLUMNS = {
     "fingertips": ("lsq_objective", "starts", "start_spread"),
     "design_residuals": ("surface",),
-    "plans": ("benchmark",),
+    "plans": ("benchmark", "perception", "truth_touched", "truth_rms_mm",
+              "truth_collision_free", "truth_clearance", "truth_shift_mm"),
     "plan_points": ("benchmark",),
     "stability": ("equilibrium", "squeeze", "settled_mm", "settled_deg", "turn_deg",
                   "benchmark"),
