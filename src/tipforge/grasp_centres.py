@@ -48,11 +48,16 @@ def medial_centres(scene: Scene, count: int, rng: np.random.Generator,
     centre's lines are swept around its chord (``d(0, 0)``), where the material is antipodal
     across a wall. With ``chosen`` (centres already searched), ``count`` further centres
     farthest from them."""
-    cloud = scene.cloud
+    # on a perceived object, from the observed points only: the unseen surface's samples are
+    # the outermost the object may be, and a centre in the space hidden beneath it is no centre
+    cloud = scene.cloud if scene.observed is None else scene.observed.cloud
     pick = rng.choice(len(cloud), size=min(MEDIAL_PROPOSALS, len(cloud)), replace=False)
     pts, nrm = cloud.points[pick], cloud.normals[pick]
     inward = -nrm
-    face, hit, _ = scene.rays.first_hits(pts + 1e-6 * inward, inward)
+    # a mesh's samples lie on its surface: a micrometre inwards passes it; observed points lie
+    # within their spacing of a perceived solid's surface, on either side
+    start = 1e-6 if scene.observed is None else scene.observed.spacing
+    face, hit, _ = scene.rays.first_hits(pts + start * inward, inward)
     ok = face >= 0
     # a chord longer than the widest opening crosses material no gripper closes on along it
     # (a rim seen from its top runs down the whole wall)

@@ -129,14 +129,23 @@ def prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: Planner
 
 
 def perceived_params(params: PlannerParams) -> PlannerParams:
-    """The planner's parameters on a perceived object: the gripper's bodies may not reach into
-    the solid beyond ``collision.CELL_MIN`` (the finest the check resolves), instead of the
-    gripper's tolerance: the solid is known only to within a carving cell where the object's
-    outline was seen, so the tolerance a body may touch a known mesh by is spent there."""
+    """The planner's parameters on a perceived object: the tolerance a gripper's body may touch
+    the object by is narrowed by ``PERCEIVED_MARGIN`` (at least ``collision.CELL_MIN``, the
+    finest the check resolves): the solid is known only to within its reconstruction's error,
+    and a grasp the search accepts at the edge of the tolerance on the solid would reach past
+    it on the true object."""
     g = params.gripper
     if g is None:
         return params
-    return replace(params, gripper=replace(g, tolerance=min(g.tolerance, CELL_MIN)))
+    tolerance = max(CELL_MIN, g.tolerance - PERCEIVED_MARGIN)
+    return replace(params, gripper=replace(g, tolerance=min(g.tolerance, tolerance)))
+
+
+#: How much of the gripper's tolerance a perceived solid's error takes (m): 0.5 mm. The carved
+#: surface lies within 0.1 mm of the observed points (median on a box; marching cubes of the
+#: signed range difference) but rounds an edge it saw by up to about a millimetre; the
+#: benchmark (bench/perception.py) measures the share of plans free on the truth it leaves.
+PERCEIVED_MARGIN = 0.0005
 
 
 # --- contact pairs and their feasibility ---------------------------------------------------------
