@@ -35,88 +35,19 @@ Paths resolve relative to the catalog file and may not escape its folder (or ``r
 from __future__ import annotations
 
 import hashlib
-import re
-import reprlib
 import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 from tipforge.errors import CatalogError, GeometryError
+from tipforge.strict_yaml import MAX_CATALOG_BYTES, safe_yaml, show
+
+__all__ = ["MAX_CATALOG_BYTES", "Catalog", "CatalogObject", "CloudFile", "Contact", "Grasp",
+           "MeshFile", "load_catalog", "safe_yaml", "shipped_catalog", "show"]
 
 if TYPE_CHECKING:  # imported where it is used: see _views
     from tipforge.scans import ScanSpec
-
-#: Largest catalog file read: catalogs are small text files (the shipped ones are a few kB; ten
-#: thousand objects fit in about 2 MB), and a bigger file is not a catalog.
-MAX_CATALOG_BYTES = 16 * 1024 * 1024
-
-_SHOWN = reprlib.Repr()
-_SHOWN.maxstring, _SHOWN.maxother, _SHOWN.maxlist, _SHOWN.maxdict, _SHOWN.maxlevel = 60, 60, 6, 4, 2
-
-
-def show(value: Any) -> str:
-    """``repr(value)``, bounded (about 80 characters, nested lists and mappings cut short), for
-    error messages: a message never renders an unbounded value from a file."""
-    return _SHOWN.repr(value)
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader that refuses anchors and aliases (shared nodes make a few hundred
-    bytes expand to gigabytes when rendered) and duplicate keys (the second silently wins)."""
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        event = self.peek_event()
-        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-            raise yaml.constructor.ConstructorError(
-                None, None, f"YAML anchors and aliases are not allowed (&{event.anchor} / "
-                f"*{event.anchor}): write the value out", event.start_mark)
-        return super().compose_node(parent, index)
-
-    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
-        seen: dict[Any, Any] = {}
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if isinstance(key, str | int | float | bool) and key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {show(key)} (first at line "
-                    f"{seen[key].line + 1})", key_node.start_mark)
-            seen[key] = key_node.start_mark
-        return super().construct_mapping(node, deep=deep)
-
-
-# Numbers as YAML 1.2 writes them: PyYAML follows YAML 1.1, where 1e6 and 1.0e6 (no dot or no
-# exponent sign) are strings, so a density written the way everyone writes it would be refused.
-_StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."))
-
-
-def safe_yaml(path: str | Path) -> Any:
-    """Parse a YAML file with :class:`_StrictLoader`; errors are :class:`CatalogError` naming
-    the file and the line."""
-    file = Path(path)
-    size = file.stat().st_size
-    if size > MAX_CATALOG_BYTES:
-        raise CatalogError(f"{file}: {size / 2**20:.1f} MB is too large for a catalog (at most "
-                           f"{MAX_CATALOG_BYTES // 2**20} MB)")
-    loader = _StrictLoader(file.read_bytes())
-    try:
-        return loader.get_single_data()
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = (exc.problem or str(exc))[:200]
-        if not isinstance(exc, yaml.constructor.ConstructorError):
-            problem = f"not valid YAML: {problem}"
-        raise CatalogError(f"{file}: {where}{problem}") from None
-    except yaml.YAMLError as exc:
-        raise CatalogError(f"{file}: not valid YAML: {str(exc)[:200]}") from None
-    finally:
-        loader.dispose()
 
 #: Geometry labels of example contacts; used to check clustering, never by the algorithms.
 LABELS = ("edge", "corner", "curved", "flat")

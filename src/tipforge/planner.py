@@ -208,10 +208,17 @@ def widened_grid(iterations: int, round_: int) -> tuple[int, int]:
 
 
 def search_note(params: PlannerParams, best: Grasp | None, rounds: int,
-                counts: list[dict[str, int]], centres: int, unheld: int = 0) -> str:
+                counts: list[dict[str, int]], centres: int, unheld: int = 0,
+                rule: str = "") -> str:
     """How the search ended, when that is news (:attr:`GraspPlan.note`): ``rounds`` of
     widening were needed to find ``best``, grasps the ``accept`` test refused (``unheld``),
-    or why none was found."""
+    or why none was found; then ``rule``, how a perceived object's unseen side was treated."""
+    told = _search_outcome(params, best, rounds, counts, centres, unheld)
+    return f"{told}; {rule}".strip("; ") if rule else told
+
+
+def _search_outcome(params: PlannerParams, best: Grasp | None, rounds: int,
+                    counts: list[dict[str, int]], centres: int, unheld: int) -> str:
     refused = (f"; {unheld} better grasps the gripper executes are not held at rest by the "
                f"pads (the stability model)" if unheld else "")
     if best is not None:
@@ -282,13 +289,10 @@ def plan(
     accept : a test of the grasps about to be returned (the best and its top list); a refused
         best gives way to the next accepted grasp (the evaluate stage passes the stability
         model's rest pose, so the planner returns no grasp the model cannot hold).
-    observed : what a sensor saw of the object (:mod:`tipforge.perception`): ``mesh`` is then
-        the space that may be occupied (:attr:`tipforge.perception.Perceived.solid`), the
-        contact areas come from the observed points and a contact counts only on them.
+    observed : what a sensor saw (:mod:`tipforge.perception`): ``mesh`` is then the space that
+        may be occupied, and a contact counts only on the observed points.
 
-    Returns
-    -------
-    GraspPlan
+    Returns a :class:`GraspPlan`.
     """
     t0 = time.perf_counter()
     params = params or PlannerParams()
@@ -304,16 +308,14 @@ def plan(
     top = distinct_grasps(scene, everything, params.top_k, params.distinct_distance)
     best = final_best(scene, best, top)
     widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
-    note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld))
-    if observed is not None:
-        note = f"{note}; {observed.rule}".lstrip("; ")
+    note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld),
+                       "" if observed is None else observed.rule)
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),
-                     centres=np.array([c.point for c in candidates]),
+                     centres=np.array([c.point for c in candidates]), com=scene.com,
                      searched_centres=np.array([c.point for f in found for c in f.centres]
                                                ).reshape(-1, 3),
-                     com=scene.com,
                      seconds=time.perf_counter() - t0, method=method, mode=params.mode,
                      gripper=None if params.gripper is None else params.gripper.name,
                      widened=widened, note=note)

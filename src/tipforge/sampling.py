@@ -261,6 +261,21 @@ def load_point_cloud(path: str | Path, orient_towards_outside: bool = True,
         raise GeometryError(f"Point cloud file {str(p)!r} does not exist")
     if p.suffix.lower() not in {".ply", ".pcd"}:  # catalog.CLOUD_SUFFIXES
         raise GeometryError(f"Expected a .ply or .pcd point cloud, got {p.name!r}")
+    cloud, raw = _read_points(p, name)
+    # scaled before the checks: a scale can take points beyond float's range or to one place
+    points = check_cloud(raw * float(scale), name)
+    cloud.points = o3d.utility.Vector3dVector(points)
+    _check_or_estimate_normals(cloud, len(points), name)
+    normals = np.asarray(cloud.normals, dtype=np.float64)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    if orient_towards_outside:
+        normals = orient_outward(points, normals)
+    return PointCloud(points=points, normals=normals)
+
+
+def _read_points(p: Path, name: str) -> tuple[Any, FloatArray]:
+    """open3d's cloud of file ``p`` and its points, refused where open3d could not read the file
+    to its end or a point is not finite."""
     cloud, warned = _read_cloud(p)
     raw = np.asarray(cloud.points, dtype=np.float64)
     if len(raw) == 0:
@@ -279,9 +294,14 @@ def load_point_cloud(path: str | Path, orient_towards_outside: bool = True,
         first = int(np.flatnonzero(bad)[0])
         raise GeometryError(f"{name}: {int(bad.sum())} of its {len(raw)} points have non-finite "
                             f"coordinates (the first: {raw[first].tolist()} at point {first})")
-    # scaled before the checks: a scale can take points beyond float's range or to one place
-    points = check_cloud(raw * float(scale), name)
-    cloud.points = o3d.utility.Vector3dVector(points)
+    return cloud, raw
+
+
+def _check_or_estimate_normals(cloud: Any, count: int, name: str) -> None:
+    """The file's normals checked (finite, non-zero), or, without any, estimated and made
+    consistent (:func:`load_point_cloud`), on open3d's ``cloud`` in place."""
+    import open3d as o3d
+
     if cloud.has_normals():
         normals = np.asarray(cloud.normals, dtype=np.float64)
         length = np.linalg.norm(normals, axis=1)
@@ -293,7 +313,7 @@ def load_point_cloud(path: str | Path, orient_towards_outside: bool = True,
     else:
         spacing = float(np.median(np.asarray(cloud.compute_nearest_neighbor_distance())))
         if not spacing > 0.0:  # open3d's nearest neighbour of a repeated point is its twin
-            raise GeometryError(f"{name}: most of its {len(points)} points repeat another one "
+            raise GeometryError(f"{name}: most of its {count} points repeat another one "
                                 f"exactly (median spacing 0): no neighbourhood to estimate "
                                 f"normals from; remove the duplicates")
         radius = NORMAL_ESTIMATION_RADIUS_SPACINGS * spacing
@@ -307,14 +327,9 @@ def load_point_cloud(path: str | Path, orient_towards_outside: bool = True,
         except RuntimeError as exc:  # its Delaunay graph needs ≥ 4 points, not in one plane
             why = _open3d_message(str(exc)).split(". ")[0]  # Qhull's advice on options follows
             raise GeometryError(
-                f"{name}: its {len(points)} points give no consistent normal orientation "
+                f"{name}: its {count} points give no consistent normal orientation "
                 f"(open3d: {why}): too few, or all in one plane or on one line; store normals "
                 f"in the file") from None
-    normals = np.asarray(cloud.normals, dtype=np.float64)
-    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    if orient_towards_outside:
-        normals = orient_outward(points, normals)
-    return PointCloud(points=points, normals=normals)
 
 
 def orient_outward(points: ArrayLike, normals: ArrayLike) -> FloatArray:
