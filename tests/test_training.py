@@ -38,3 +38,54 @@ def test_contact_far_from_surface_is_named():
     box = trimesh.creation.box(extents=[0.04, 0.04, 0.04])
     with pytest.raises(GeometryError, match=r"object 'x'.*5\.00 mm from the surface"):
         contact_on_mesh(box, Contact((0.025, 0, 0), (0, 0, 1), "flat"), "object 'x'")
+
+
+SCANNED = """catalog: scanned
+objects:
+  - name: {name}
+    shape: {{type: box, extents: [0.04, 0.05, 0.06]}}
+{extra}    grasps:
+      - name: across x
+        contacts:
+          - {{point: [0.02, 0.0, 0.0], pointing: [0, 0, -1], label: flat}}
+          - {{point: [-0.02, 0.0, 0.0], pointing: [0, 0, -1], label: flat}}
+"""
+
+
+def test_training_areas_on_a_scan_and_on_a_cloud_file_match_the_mesh(tmp_path):
+    """Eq. 1-2 on the observed points: a two-view scan of a box (cameras at ±x) and a cloud
+    file sampled from it give the face areas the mesh gives (flat within 0.05 mm, as many
+    points within a fifth); a contact on a face no camera saw is an error naming it."""
+    import open3d as o3d
+
+    from tipforge.contact import difference
+    from tipforge.sampling import sample_surface
+
+    box = trimesh.creation.box(extents=[0.04, 0.05, 0.06])
+    cloud = sample_surface(box, 1e6, np.random.default_rng(4))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points))
+    pcd.normals = o3d.utility.Vector3dVector(cloud.normals)
+    o3d.io.write_point_cloud(str(tmp_path / "box.ply"), pcd)
+    areas = {}
+    for name, extra in (("mesh", ""), ("scan", "    views: {count: 2}\n"),
+                        ("file", "    cloud: {path: box.ply}\n")):
+        text = SCANNED.format(name=name, extra=extra)
+        if name == "file":
+            text = text.replace("    shape: {type: box, extents: [0.04, 0.05, 0.06]}\n", "")
+        (tmp_path / f"{name}.yaml").write_text(text)
+        areas[name] = catalog_areas(load_catalog(tmp_path / f"{name}.yaml"), TipShape(), 1e6,
+                                    seed=0)
+    flat = np.zeros((1, 3))
+    for name in ("scan", "file"):
+        for got, want in zip(areas[name], areas["mesh"], strict=True):
+            assert np.allclose(got.normal, want.normal, atol=1e-3), name
+            assert np.linalg.norm(got.center - want.center) < 1e-3, name
+            assert np.sqrt(difference(flat, got.area)) < 5e-5, name
+            assert abs(len(got.area.points) - len(want.area.points)) < len(want.area.points) / 5
+    (tmp_path / "unseen.yaml").write_text(
+        SCANNED.format(name="scan", extra="    views: {count: 2}\n")
+        .replace("[0.02, 0.0, 0.0], pointing: [0, 0, -1]",
+                 "[0.0, 0.025, 0.0], pointing: [0, 0, -1]"))
+    with pytest.raises(GeometryError, match=r"object 'scan', grasp 'across x', contact 0: .*"
+                                            r"from the nearest observed point"):
+        catalog_areas(load_catalog(tmp_path / "unseen.yaml"), TipShape(), 1e6, seed=0)

@@ -263,14 +263,17 @@ def observed_contacts(seen: Observed, points: FloatArray, directions: FloatArray
 
 
 def file_cloud(obj: Any, density: float = SAMPLING_DENSITY) -> PointCloud:
-    """A ``cloud:`` entry's points in metres, thinned to ``density`` where the file is denser
-    (one point per voxel of side ``1 / sqrt(density)``, as a scan is), so a contact area holds
-    as many points as on a sampled mesh. A bad file raises a :class:`GeometryError` naming the
-    object."""
+    """A ``cloud:`` entry's points in metres; a file much denser than ``density`` (its median
+    point spacing under a third of ``1 / sqrt(density)``; a cloud sampled at the density has
+    about half) thinned to it, one point per voxel of side ``1 / sqrt(density)`` as a scan is,
+    so a contact area holds about as many points as on a sampled mesh. A bad file raises a
+    :class:`GeometryError` naming the object."""
     from tipforge.sampling import load_point_cloud
 
     try:
         cloud = load_point_cloud(obj.cloud.path, scale=obj.cloud.scale)
+        if point_spacing(cloud.points) >= 1.0 / (3.0 * np.sqrt(density)):
+            return cloud
     except GeometryError as exc:
         raise GeometryError(f"object {obj.name!r}: {exc}") from exc
     keep = thinned(cloud.points, density)
