@@ -62,6 +62,8 @@ def medial_centres(scene: Scene, count: int, rng: np.random.Generator,
     # a chord longer than the widest opening crosses material no gripper closes on along it
     # (a rim seen from its top runs down the whole wall)
     ok[ok] &= np.linalg.norm(hit[ok] - pts[ok], axis=1) <= widest_opening(scene)
+    if scene.observed is not None:  # a chord that ends where nothing was seen has no grasp
+        ok[ok] &= scene.observed.tree.query(hit[ok])[0] <= scene.observed.spacing
     proposals, chords = 0.5 * (pts[ok] + hit[ok]), inward[ok]
     before = list(chosen or [Centre(point=scene.com, frame=scene.frame)])
     out = [] if chosen else list(before)

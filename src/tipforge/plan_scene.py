@@ -133,14 +133,21 @@ def perceived_params(params: PlannerParams) -> PlannerParams:
     the object by is narrowed by ``PERCEIVED_MARGIN`` (at least ``collision.CELL_MIN``, the
     finest the check resolves): the solid is known only to within its reconstruction's error,
     and a grasp the search accepts at the edge of the tolerance on the solid would reach past
-    it on the true object."""
+    it on the true object; and ``PERCEIVED_CENTRES_FACTOR`` times the centres are ranked."""
     g = params.gripper
     if g is None:
         return params
     tolerance = max(CELL_MIN, g.tolerance - PERCEIVED_MARGIN)
-    return replace(params, gripper=replace(g, tolerance=min(g.tolerance, tolerance)))
+    return replace(params, gripper=replace(g, tolerance=min(g.tolerance, tolerance)),
+                   centres=PERCEIVED_CENTRES_FACTOR * params.centres)
 
 
+#: The realistic mode ranks this many times its ``centres`` on a perceived object: 2. Its
+#: medial centres are proposed from the observed sides only, and spread to their extremes by
+#: farthest-point sampling; on two views of the YCB sugar box 8 centres found a 4.7 mm grasp
+#: where the mesh's 8 found 0.11 mm, 16 found 0.13 mm (bench/perception.py measures all 16
+#: shared meshes).
+PERCEIVED_CENTRES_FACTOR = 2
 #: How much of the gripper's tolerance a perceived solid's error takes (m): 0.5 mm. The carved
 #: surface lies within 0.1 mm of the observed points (median on a box; marching cubes of the
 #: signed range difference) but rounds an edge it saw by up to about a millimetre; the

@@ -330,6 +330,19 @@ class Holding:
         self.com = centre_of_mass(mesh)
         self.tips = (tip_a, tip_b)
 
+    @classmethod
+    def of_cloud(cls, cloud: PointCloud, com: ArrayLike, tip_a: Design, tip_b: Design,
+                 params: StabilityParams | None = None) -> Holding:
+        """The test on an object known by points (a perceived object's observed points and its
+        unseen surface's samples, :attr:`tipforge.perception.Observed.area_cloud`), its
+        centre of mass at ``com`` (3,)."""
+        out = cls.__new__(cls)
+        out.params = params or StabilityParams()
+        out.cloud = cloud
+        out.com = check_vector(com, "centre of mass", nonzero=False)
+        out.tips = (tip_a, tip_b)
+        return out
+
     def __call__(self, grasps: list[Any]) -> list[bool]:
         held, where = [], []
         for i, g in enumerate(grasps):

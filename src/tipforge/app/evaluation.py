@@ -177,7 +177,7 @@ def plan_pair(seen: Perceived, too_large: str, designs: Mapping[str, Design],
         # the planner returns only grasps the stability model holds at rest (one notion of a
         # holdable grasp), asked of the few it is about to return
         result = plan(seen.solid, *tips, params.planner, rng=seed,
-                      accept=Holding(seen.solid, *tips, params.stability, seed),
+                      accept=holding(seen, tips, params.stability, seed),
                       observed=seen.observed)
     except TipforgeError as exc:
         raise type(exc)(f"object {obj.name!r}, pair {name}: {exc}") from exc
@@ -194,6 +194,17 @@ def plan_pair(seen: Perceived, too_large: str, designs: Mapping[str, Design],
                                             store.plan_points_rows(obj.name, name, result)),
             "stability": store.rows_table("stability", stab),
             "robustness": store.rows_table("robustness", rob)}
+
+
+def holding(seen: Perceived, tips: tuple[Design, Design], params: StabilityParams,
+            seed: int) -> Holding:
+    """The stability model's rest pose as the planner's accept test: on the object's mesh, or
+    on a perceived object's points (observed, and the unseen surface's samples) about their
+    observed centroid (a carved solid's own centre of mass lies in the space it may hold)."""
+    if seen.observed is None:
+        return Holding(seen.solid, *tips, params, seed)
+    return Holding.of_cloud(seen.observed.area_cloud, seen.observed.cloud.points.mean(axis=0),
+                            *tips, params)
 
 
 def judged_on_truth(seen: Perceived, result: Any, tips: tuple[Design, Design],
