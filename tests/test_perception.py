@@ -152,3 +152,19 @@ def test_judged_on_its_own_mesh_a_plan_keeps_its_contacts_and_verdict(box):
     away = replace(result.best, c1=result.best.c1 + up, c2=result.best.c2 + up)
     assert not true_contacts(RayScene(box), away)[0]
     assert not judge(box, away, TIP, TIP, REALISTIC).touched
+
+
+def test_a_noisy_scan_carves_no_further_than_twice_its_noise_into_the_truth(box):
+    """With 1 mm depth noise a ray's range may fall behind the surface; a point counts as free
+    only 2σ in front of what a camera saw, so the true box, 1 mm inside its faces, is still
+    all possibly occupied, while the space 1 cm in front of a seen face stays free."""
+    scan = simulate_scan(box, ScanSpec(views=2, noise=0.001, seed=5))
+    rays = RayScene(carved_solid(scan))
+    half = np.asarray(box.extents) / 2
+    points = sample_surface(box, 2e5, np.random.default_rng(1)).points
+    # away from the edges, which marching cubes rounds by up to a cell (a carved level of 0
+    # leaves 1.1 % of these outside)
+    faces = np.sum(np.abs(points) > half - 0.003, axis=1) < 2
+    assert rays.inside(points[faces] * (half - 0.001) / half).all()
+    front = np.array([[0.03, y, z] for y in (-0.02, 0.0, 0.02) for z in (-0.02, 0.0, 0.02)])
+    assert not rays.inside(front).any()
