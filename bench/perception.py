@@ -33,7 +33,7 @@ from tipforge.app.evaluation import holding
 from tipforge.contact import rms_mm
 from tipforge.defaults import PIPELINE_PLANNER_ITERATIONS
 from tipforge.gripper import GripperSpec
-from tipforge.perception import perceive_mesh, perceive_scan
+from tipforge.perception import perceive_mesh, perceive_scan, unseen_reach
 from tipforge.planner import PlannerParams, plan
 from tipforge.scans import ScanSpec, simulate_scan
 from tipforge.stability import StabilityParams
@@ -48,7 +48,7 @@ def perceived(mesh, source: str, noise: float):
     if source == "mesh":
         return perceive_mesh(mesh), 0.0
     scan = simulate_scan(mesh, ScanSpec(views=int(source[0]), noise=noise, seed=1))
-    return perceive_scan(scan, mesh), time.perf_counter() - t0
+    return perceive_scan(scan, mesh, unseen_reach(GripperSpec())), time.perf_counter() - t0
 
 
 def one_plan(name, mesh, seen, tips, pair, mode, params, build_s) -> dict:
@@ -76,7 +76,7 @@ def summary(rows: list[dict], mode: str, pair: str) -> dict[str, dict]:
         sel = [r for r in rows if r["mode"] == mode and r["pair"] == pair
                and r["source"] == source]
         planned = [r for r in sel if r["feasible"]]
-        judged = [r for r in planned if r["truth_free"] is not None]
+        judged = [r for r in planned if r["mode"] == "realistic"]  # fingers met nothing: not free
         resid = [r["truth_rms_mm"] for r in planned if r["truth_rms_mm"] is not None]
         ratios = [r["truth_rms_mm"] / base[r["object"]]["truth_rms_mm"] for r in planned
                   if r["truth_rms_mm"] is not None and base[r["object"]]["feasible"]
@@ -85,7 +85,7 @@ def summary(rows: list[dict], mode: str, pair: str) -> dict[str, dict]:
         out[source] = {
             "objects": len(sel), "planned": len(planned),
             "share_planned": len(planned) / len(sel) if sel else None,
-            "share_free_on_truth": (sum(r["truth_free"] for r in judged) / len(judged)
+            "share_free_on_truth": (sum(r["truth_free"] is True for r in judged) / len(judged)
                                     if judged else None),
             "median_truth_rms_mm": float(np.median(resid)) if resid else None,
             "median_ratio_to_mesh": float(np.median(ratios)) if ratios else None,

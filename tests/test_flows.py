@@ -725,7 +725,7 @@ def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
                     "damaged scan": "cloud"}
     two = plans.loc[("box seen from 2 views", "flat-flat")]
     assert two.status == "ok" and two.truth_touched and two.truth_collision_free
-    assert two.truth_shift_mm < 1.0 and two.truth_rms_mm is not None
+    assert two.truth_shift_mm < 1.0 and not pd_isnull(two.truth_rms_mm)
     one = plans.loc[("box seen from 1 view", "flat-flat")]
     assert one.status == "infeasible"
     assert one.message.startswith("no grasp with both contacts on observed surface")
@@ -740,14 +740,19 @@ def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
     # the stability model scored the two-view plan on the true box
     stab = store.read_table(run, "stability").to_pandas()
     assert len(stab[(stab.object == "box seen from 2 views") & (stab.pair == "flat-flat")])
+    # the report shows what perception cost, and its numbers
+    html = (run / "report.html").read_text()
+    assert 'id="perception"' in html and "2 views" in html and "1 view" in html
+    assert list((run / "report_data").glob("perception_*.csv"))
     # a bad entry of such a catalog is one line, exit 2, and the run keeps its rows
+    before = store.read_table(run, "plans")
     (tmp_path / "bad.yaml").write_text(MIXED_BENCHMARK.replace("{count: 1}", "{count: 9}"))
     result = CliRunner().invoke(app, ["evaluate", str(run), "--benchmark",
                                       str(tmp_path / "bad.yaml"), "--pair", "I-I"])
     assert result.exit_code == 2, result.output
     (line,) = result.output.strip().splitlines()
     assert "views" in line and "9" in line
-    assert len(store.read_table(run, "plans").to_pandas()) >= len(plans)
+    assert store.read_table(run, "plans").equals(before)
 
 
 def pd_isnull(value: Any) -> bool:

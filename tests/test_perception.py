@@ -54,6 +54,12 @@ def test_the_carved_solid_holds_the_truth_and_leaves_what_the_cameras_saw_free(b
         # is all possibly occupied
         inside = sample_surface(box, 2e5, np.random.default_rng(0)).points * 0.9
         assert rays.inside(inside).all(), views
+    # the ±y faces, which the two cameras see edge-on: 0.5 mm inside them is occupied (a
+    # pixel's ray stands for its footprint: the nearest range of its neighbourhood counts)
+    rays = RayScene(scans[2].solid)
+    y_faces = np.array([[x, s * 0.0245, z] for x in np.linspace(-0.017, 0.017, 8)
+                        for z in np.linspace(-0.027, 0.027, 8) for s in (-1, 1)])
+    assert rays.inside(y_faces).all()
     # the space 1 cm in front of the +x face, which the first camera sees, is free
     front = np.array([[0.03, y, z] for y in (-0.02, 0.0, 0.02) for z in (-0.02, 0.0, 0.02)])
     scan = simulate_scan(box, ScanSpec(views=1))

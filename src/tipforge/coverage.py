@@ -139,6 +139,11 @@ def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: flo
         return None, f"no grasp ({plan['status']}{note})"
     if plan["collision_free"] is False:
         return None, "the gripper's bodies collide with the object"
+    # a plan made from a scan is executed on the true object where one is known
+    if plan.get("truth_touched") is False:
+        return None, "the fingers met nothing of the true object (planned on a scan)"
+    if plan.get("truth_collision_free") is False:
+        return None, "the gripper's bodies collide with the true object (planned on a scan)"
     if forces is None or not len(forces):
         return None, "no pull test recorded"
     if not bool(forces.equilibrium.iloc[0]):

@@ -9,6 +9,7 @@ from tipforge.candidates import axis_distance
 from tipforge.checks import FloatArray
 from tipforge.grasp import Centre
 from tipforge.matching import screened_best
+from tipforge.perception import OBSERVED_SPACINGS
 from tipforge.plan_scene import Collisions, Scene, cast_level, level_grid, new_counts
 from tipforge.planner_params import PlannerParams
 from tipforge.sampling import PointCloud
@@ -56,7 +57,7 @@ def medial_centres(scene: Scene, count: int, rng: np.random.Generator,
     inward = -nrm
     # a mesh's samples lie on its surface: a micrometre inwards passes it; observed points lie
     # within their spacing of a perceived solid's surface, on either side
-    start = 1e-6 if scene.observed is None else scene.observed.spacing
+    start = 1e-6 if scene.observed is None else scene.observed.spacing / OBSERVED_SPACINGS
     face, hit, _ = scene.rays.first_hits(pts + start * inward, inward)
     ok = face >= 0
     # a chord longer than the widest opening crosses material no gripper closes on along it

@@ -59,6 +59,9 @@ UNSEEN_AREA_REACH = 0.025
 #: 44 mm blade reach and a 53 mm palm depth along the fingers, 53 mm half palm length across:
 #: 110 mm). Hidden space farther than that meets no body of a grasp on observed contacts.
 UNSEEN_REACH = 0.12
+#: Neighbouring pixels whose ranges differ by more than this (m) lie across an outline: 5 mm
+#: (a face steps that much between 0.9 mm pixels only within 10° of grazing).
+OUTLINE_STEP = 0.005
 #: Most cells of the carving grid: 2.5 million (a 0.34 m cube, a 10 cm object and its reach, at
 #: 2.5 mm, carved in about a second per camera).
 MAX_CARVE_CELLS = 2_500_000
@@ -131,15 +134,35 @@ def observed(cloud: PointCloud, solid: trimesh.Trimesh, rule: str,
                     unseen=PointCloud(points=samples.points[far], normals=samples.normals[far]))
 
 
-def free_margin(scan: Scan, points: FloatArray) -> FloatArray:
+def nearest_ranges(scan: Scan) -> FloatArray:
+    """(v, height_px, width_px) float: each pixel's range, or at an outline (its 3 × 3
+    neighbourhood's ranges spread over more than ``OUTLINE_STEP``, or some of them met
+    nothing) the nearest of the neighbourhood's (:func:`free_margin`)."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    low = minimum_filter(scan.ranges, size=(1, 3, 3), mode="nearest")
+    high = maximum_filter(scan.ranges, size=(1, 3, 3), mode="nearest")
+    with np.errstate(invalid="ignore"):  # inf - inf where a neighbourhood met nothing at all
+        outline = ~(high - low <= OUTLINE_STEP)
+    return np.asarray(np.where(outline, low, scan.ranges))
+
+
+def free_margin(scan: Scan, points: FloatArray, ranges: FloatArray | None = None
+                ) -> FloatArray:
     """(n,) float: how far in front of what the cameras saw each point is, along the best
-    camera's ray (m): > 0 free (some camera's ray passed it before meeting anything, ``inf``
-    where that ray met nothing at all), ≤ 0 possibly occupied (behind the surface from every
-    camera that sees its place, or outside every camera's image)."""
+    camera's ray (m): > 0 free (some camera's rays passed it before meeting anything, ``inf``
+    where they met nothing at all), ≤ 0 possibly occupied (behind the surface from every
+    camera that sees its place, or outside every camera's image). At an object's outline a
+    pixel's range is the nearest of its 3 × 3 neighbourhood's: a pixel's one ray stands for its
+    whole footprint, and a point just inside an outline may fall in a pixel whose centre ray
+    missed the object
+    (``ranges``: :func:`nearest_ranges` of the scan, computed once by a caller that asks
+    often)."""
+    near = nearest_ranges(scan) if ranges is None else ranges
     best = np.full(len(points), -np.inf)
     for k, eye in enumerate(scan.eyes):
         row, col, inside = pixels(points, eye, scan.target, scan.spec)
-        seen_range = scan.ranges[k][row, col]
+        seen_range = near[k][row, col]
         margin = np.where(inside, seen_range - np.linalg.norm(points - eye, axis=1), -np.inf)
         best = np.maximum(best, margin)
     return best
@@ -166,13 +189,17 @@ def carved_solid(scan: Scan, reach: float = UNSEEN_REACH,
     level = 2.0 * scan.spec.noise
     clip = 2.0 * cell + level
     field = np.empty(shape)
+    near = nearest_ranges(scan)
     gy, gz = np.meshgrid(axes[1], axes[2], indexing="ij")
     for i, x in enumerate(axes[0]):  # a slab at a time: memory bounded by one slab's points
         slab = np.column_stack([np.full(gy.size, x), gy.ravel(), gz.ravel()])
-        field[i] = np.clip(free_margin(scan, slab), -clip, clip).reshape(gy.shape)
+        field[i] = np.clip(free_margin(scan, slab, near), -clip, clip).reshape(gy.shape)
     # a value exactly at the level makes marching cubes emit degenerate triangles
     field[field == level] = level + 1e-3 * cell
     padded = np.pad(field, 1, constant_values=clip)
+    if not (padded < level).any():  # marching cubes needs the level crossed somewhere
+        raise GeometryError(f"scan of {len(pts)} points: no cell of its {cell * 1e3:.1f} mm "
+                            f"carving grid is occupied (an object thinner than a cell)")
     verts, faces, _, _ = marching_cubes(padded, level=level, spacing=(cell, cell, cell))
     solid = trimesh.Trimesh(vertices=verts + (lo - cell), faces=faces, process=True)
     if solid.volume < 0:
@@ -188,7 +215,12 @@ def poisson_solid(cloud: PointCloud, depth: int = POISSON_DEPTH) -> trimesh.Trim
     o3d: Any = open3d
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points))
     pcd.normals = o3d.utility.Vector3dVector(cloud.normals)
-    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=depth)
+    try:
+        mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=depth)
+    except RuntimeError as exc:  # too few points, or all in one plane
+        first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else "no message"
+        raise GeometryError(f"point cloud of {len(cloud)} points: no Poisson surface through "
+                            f"it (open3d: {first})") from None
     solid = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64),
                             faces=np.asarray(mesh.triangles, dtype=np.int64), process=True)
     if len(solid.faces) == 0:
@@ -202,12 +234,25 @@ def views_label(count: int) -> str:
     return f"{count} view" + ("" if count == 1 else "s")
 
 
-def perceive_scan(scan: Scan, truth: trimesh.Trimesh | None = None) -> Perceived:
-    """A scan as the planner sees it: the carved solid and the scan's points."""
+def unseen_reach(gripper: Any) -> float:
+    """How far beyond the observed points a scan's unseen space counts as possibly occupied for
+    a gripper (:class:`tipforge.gripper.GripperSpec`; None: ``UNSEEN_REACH``): the farthest its
+    bodies reach from the contacts, the fingers and palm along the approach and half the palm
+    across it, plus its approach clearance."""
+    if gripper is None:
+        return UNSEEN_REACH
+    along = gripper.blade_reach + gripper.palm_depth
+    return float(np.hypot(along, gripper.palm_length / 2) + gripper.clearance)
+
+
+def perceive_scan(scan: Scan, truth: trimesh.Trimesh | None = None,
+                  reach: float = UNSEEN_REACH) -> Perceived:
+    """A scan as the planner sees it: the carved solid (unseen space within ``reach`` of the
+    observed points' bounding box) and the scan's points."""
     count = len(scan.eyes)
     rule = (f"seen from {views_label(count)}: contacts only on observed points, the space "
             f"hidden from every camera counted as occupied")
-    solid = carved_solid(scan)
+    solid = carved_solid(scan, reach)
     return Perceived(solid=solid, observed=observed(scan.cloud, solid, rule, scan.spec.density),
                      truth=truth, perception=views_label(count))
 
@@ -248,18 +293,23 @@ def observed_contacts(seen: Observed, points: FloatArray, directions: FloatArray
     ok = np.isfinite(dist)
     moved = points.copy()
     radius = PLANE_SPACINGS * seen.spacing / OBSERVED_SPACINGS
-    for k in np.flatnonzero(ok):
-        near = seen.tree.query_ball_point(points[k], radius)
+    todo = np.flatnonzero(ok)
+    for k, near in zip(todo, seen.tree.query_ball_point(points[todo], radius), strict=True):
         if len(near) < 3:
             continue
         centre = seen.cloud.points[near].mean(axis=0)
         normal = seen.cloud.normals[near].mean(axis=0)
         along = float(normal @ directions[k])
-        if abs(along) < 0.2 * float(np.linalg.norm(normal)):
+        if abs(along) < GRAZING_COSINE * float(np.linalg.norm(normal)):
             continue  # a line grazing the plane: moving along it would slide the contact away
         shift = float(normal @ (centre - points[k])) / along
         moved[k] = points[k] + np.clip(shift, -seen.spacing, seen.spacing) * directions[k]
     return ObservedContacts(observed=ok, points=moved)
+
+
+#: A contact's line meeting the observed points' plane at a cosine below this (0.2: beyond
+#: 78°) grazes it, and the contact is not moved onto the plane.
+GRAZING_COSINE = 0.2
 
 
 def file_cloud(obj: Any, density: float = SAMPLING_DENSITY) -> PointCloud:
@@ -280,34 +330,40 @@ def file_cloud(obj: Any, density: float = SAMPLING_DENSITY) -> PointCloud:
     return PointCloud(points=cloud.points[keep], normals=cloud.normals[keep])
 
 
-def object_scan(obj: Any) -> tuple[Scan, trimesh.Trimesh]:
-    """A ``views:`` entry's simulated scan of its mesh or shape, and that mesh."""
+def object_scan(obj: Any, density: float = SAMPLING_DENSITY) -> tuple[Scan, trimesh.Trimesh]:
+    """A ``views:`` entry's simulated scan of its mesh or shape, its cloud thinned to
+    ``density``, and that mesh."""
+    from dataclasses import replace
+
     from tipforge.shapes import build_mesh
 
     mesh = build_mesh(obj)
     try:
-        return simulate_scan(mesh, obj.views, obj.name), mesh
+        return simulate_scan(mesh, replace(obj.views, density=density), obj.name), mesh
     except GeometryError as exc:
         raise GeometryError(f"object {obj.name!r}: {exc}") from exc
 
 
-def perceive_object(obj: Any) -> Perceived:
+def perceive_object(obj: Any, density: float = SAMPLING_DENSITY,
+                    reach: float = UNSEEN_REACH) -> Perceived:
     """A catalog object (:class:`tipforge.catalog.CatalogObject`) as the planner sees it: a
     ``cloud:`` entry's file, a ``views:`` entry's simulated scan of its mesh or shape (judged
-    on that mesh), or the mesh itself. A bad object raises a :class:`GeometryError` naming
+    on that mesh), or the mesh itself; clouds at ``density``, a scan's unseen space within
+    ``reach`` (:func:`unseen_reach`). A bad object raises a :class:`GeometryError` naming
     it."""
     from tipforge.shapes import build_mesh
 
-    if obj.cloud is not None:
-        cloud = file_cloud(obj)
-        try:
-            return perceive_cloud(cloud)
-        except GeometryError as exc:
-            raise GeometryError(f"object {obj.name!r}: {exc}") from exc
-    if obj.views is None:
+    if obj.cloud is None and obj.views is None:
         return perceive_mesh(build_mesh(obj))
-    scan, mesh = object_scan(obj)
-    return perceive_scan(scan, mesh)
+    try:
+        if obj.cloud is not None:
+            return perceive_cloud(file_cloud(obj, density))
+        scan, mesh = object_scan(obj, density)
+        return perceive_scan(scan, mesh, reach)
+    except GeometryError as exc:
+        if str(exc).startswith(f"object {obj.name!r}"):
+            raise
+        raise GeometryError(f"object {obj.name!r}: {exc}") from exc
 
 
 def perception_of(obj: Any) -> str:

@@ -141,7 +141,7 @@ def object_areas(
     if obj.cloud is not None:
         cloud = file_cloud(obj, density)
     elif obj.views is not None:
-        cloud = object_scan(obj)[0].cloud
+        cloud = object_scan(obj, density)[0].cloud
     else:
         mesh = build_mesh(obj)
         cloud = sample_surface(mesh, density, object_seed(seed, obj.name))

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from tipforge import bezier
 from tipforge.candidates import contact_normals
@@ -33,9 +34,10 @@ from tipforge.planner_params import PlannerParams
 from tipforge.rays import RayScene
 from tipforge.sampling import sample_surface
 
-#: How far outside a planned contact its finger starts closing (m): 6 mm, the default gripper's
-#: ``clearance`` (the opening beyond the object on the approach); a true surface that far beyond
-#: what was seen is met by the pad (a wider grasp), farther out it is a body's collision.
+#: How far outside a planned contact its finger starts closing (m) without a gripper model (the
+#: paper's mode): 6 mm, the default gripper's ``clearance``; with one, its own clearance (the
+#: opening beyond the object on the approach). A true surface that far beyond what was seen is
+#: met by the pad (a wider grasp), farther out it is a body's collision.
 APPROACH_GAP = 0.006
 
 
@@ -87,14 +89,13 @@ def judge(truth: trimesh.Trimesh, grasp: Grasp, tip_a: Design, tip_b: Design,
     contacts, their γ against the tips (the truth sampled at ``params.density`` with ``rng``)
     and the gripper's bodies against the truth."""
     rays = RayScene(truth)
-    touched, c1, c2, f1, f2 = true_contacts(rays, grasp)
+    gap = APPROACH_GAP if params.gripper is None else params.gripper.clearance
+    touched, c1, c2, f1, f2 = true_contacts(rays, grasp, gap)
     nan = float("nan")
     if not touched:
         return OnTruth(touched=False, c1=c1, c2=c2, n1=f1, n2=f2, shift=nan, gamma_a=nan,
                        gamma_b=nan, cost=nan, collision_free=None, clearance=None)
     cloud = sample_surface(truth, params.density, np.random.default_rng(rng))
-    from scipy.spatial import cKDTree
-
     tree = cKDTree(cloud.points)
     n1, n2 = contact_normals(tree, cloud, np.array([c1, c2]), np.array([f1, f2]),
                              params.normal_radius, bool(truth.is_winding_consistent))

@@ -29,7 +29,7 @@ from tipforge.defaults import (
 )
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
-from tipforge.perception import Perceived, perceive_object, perception_of
+from tipforge.perception import Perceived, perceive_object, perception_of, unseen_reach
 from tipforge.planner import PlannerParams, plan
 from tipforge.robustness import robustness
 from tipforge.stability import Holding, StabilityParams, pull_test
@@ -95,7 +95,7 @@ def plan_tables(designs: Mapping[str, Design], obj: CatalogObject, pair: tuple[s
     object as the planner sees it (its mesh, or its cloud). A bad object raises a
     :class:`TipforgeError` naming it."""
     try:
-        seen = perceive_object(obj)
+        seen = perceive_object(obj, params.planner.density, unseen_reach(params.planner.gripper))
     except TipforgeError as exc:
         raise type(exc)(f"object {obj.name!r}, pair {pair_name(*pair)}: {exc}") from exc
     return plan_pair(seen, _too_large(seen, params), designs, obj, pair, params, run_id)
@@ -125,7 +125,7 @@ def object_plans(designs: Mapping[str, Design], obj: CatalogObject,
     taken once for all of them; one pair's error is that pair's outcome, the others are
     planned (an object that cannot be built fails every pair with the reason)."""
     try:
-        seen = perceive_object(obj)
+        seen = perceive_object(obj, params.planner.density, unseen_reach(params.planner.gripper))
         too_large = _too_large(seen, params)
     except TipforgeError as exc:
         return [PlanOutcome(pair, reason=f"object {obj.name!r}, pair {pair_name(*pair)}: {exc}")
