@@ -716,7 +716,7 @@ def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
     result = CliRunner().invoke(app, ["evaluate", str(run), "--benchmark",
                                       str(tmp_path / "mixed.yaml"), "--pair", "I-I",
                                       *FLOW_EVALUATE_ARGS])
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 1, result.output  # the damaged scan's plans failed, the rest ran
     plans = store.read_table(run, "plans").to_pandas()
     plans = plans[plans.benchmark == "mixed"].set_index(["object", "pair"])
     seen = plans.perception.groupby(level=0).first().to_dict()
@@ -731,12 +731,13 @@ def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
     assert one.message.startswith("no grasp with both contacts on observed surface")
     mesh = plans.loc[("box", "flat-flat")]
     assert mesh.truth_rms_mm == mesh.rms_mm and mesh.truth_shift_mm == 0.0
-    ball_plan = plans.loc[("ball scan", "I-I")]
+    ball_plan = plans.loc[("ball scan", "flat-flat")]
     assert ball_plan.status == "ok" and pd_isnull(ball_plan.truth_rms_mm)  # no truth known
+    assert "Poisson surface" in ball_plan.message
     for pair in ("I-I", "flat-flat"):
         bad = plans.loc[("damaged scan", pair)]
-        assert bad.status == "failed" and "damaged scan" in bad.message
-        assert "non-finite" in bad.message and "\n" not in bad.message
+        assert bad.status == "failed" and "object 'damaged scan'" in bad.message
+        assert "damaged.ply" in bad.message and "\n" not in bad.message
     # the stability model scored the two-view plan on the true box
     stab = store.read_table(run, "stability").to_pandas()
     assert len(stab[(stab.object == "box seen from 2 views") & (stab.pair == "flat-flat")])
