@@ -341,8 +341,10 @@ def _views(value: Any, ctx: _Ctx) -> ScanSpec:
         _number(v[key], ctx.at(key))
     try:
         return ScanSpec(**{field: v[key] for key, field in VIEW_KEYS.items() if key in v})
-    except GeometryError as exc:  # "scan: expected ...": the key already says where
-        raise ctx.fail(str(exc).removeprefix("scan: ")) from None
+    except GeometryError as exc:  # "scan: expected views ...": said in the catalog's words
+        message = str(exc).removeprefix("scan: ").replace("expected views to be a count",
+                                                          "expected count to be an integer")
+        raise ctx.fail(message) from None
 
 
 def _contact(value: Any, ctx: _Ctx) -> Contact:
