@@ -31,6 +31,7 @@ there), and one on the observed surface is where the sensor saw the object.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -87,10 +88,10 @@ class Observed:
     rule: str
     unseen: PointCloud
 
-    @property
+    @cached_property
     def area_cloud(self) -> PointCloud:
         """The points contact areas are extracted from: the observed ones, then the unseen
-        surface's samples."""
+        surface's samples (built once: every pair's plan and accept test asks)."""
         return PointCloud(points=np.concatenate([self.cloud.points, self.unseen.points]),
                           normals=np.concatenate([self.cloud.normals, self.unseen.normals]))
 
