@@ -258,12 +258,14 @@ def perceive_scan(scan: Scan, truth: trimesh.Trimesh | None = None,
                      truth=truth, perception=views_label(count))
 
 
-def perceive_cloud(cloud: PointCloud, truth: trimesh.Trimesh | None = None) -> Perceived:
-    """A cloud file as the planner sees it: its Poisson surface and the file's points."""
+def perceive_cloud(cloud: PointCloud, truth: trimesh.Trimesh | None = None,
+                   density: float = SAMPLING_DENSITY) -> Perceived:
+    """A cloud file as the planner sees it: its Poisson surface and the file's points (the
+    surface's unseen part sampled at ``density``)."""
     rule = ("a point cloud without camera poses, taken to cover the object: contacts only on "
             "its points, the gripper checked against its Poisson surface")
     solid = poisson_solid(cloud)
-    return Perceived(solid=solid, observed=observed(cloud, solid, rule), truth=truth,
+    return Perceived(solid=solid, observed=observed(cloud, solid, rule, density), truth=truth,
                      perception="cloud")
 
 
@@ -358,7 +360,7 @@ def perceive_object(obj: Any, density: float = SAMPLING_DENSITY,
         return perceive_mesh(build_mesh(obj))
     try:
         if obj.cloud is not None:
-            return perceive_cloud(file_cloud(obj, density))
+            return perceive_cloud(file_cloud(obj, density), density=density)
         scan, mesh = object_scan(obj, density)
         return perceive_scan(scan, mesh, reach)
     except GeometryError as exc:
