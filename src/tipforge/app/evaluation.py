@@ -285,9 +285,8 @@ def _unplanned_tables(obj: CatalogObject, pair: tuple[str, str], params: Evaluat
                          gripper=None if params.planner.gripper is None
                          else params.planner.gripper.name)
     tables = {t: store.rows_table(t, []) for t in PLAN_TABLES}
-    unseen = {"perception": perception_of(obj), "truth_touched": None, "truth_rms_mm": None,
-              "truth_collision_free": None, "truth_clearance": None, "truth_shift_mm": None}
-    tables["plans"] = store.rows_table("plans", [{**row, "run_id": run_id, **unseen}])
+    tables["plans"] = store.rows_table("plans", [{**row, "run_id": run_id,
+                                                  "perception": perception_of(obj)}])
     return tables
 
 

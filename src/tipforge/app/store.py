@@ -336,6 +336,9 @@ def plan_row(obj: str, pair: str, tip_a: str, tip_b: str, plan: Any, seed: int,
     row["swapped"] = None if best is None else bool(best.swapped)
     row["collision_free"] = None if best is None or best.collision_free is None else bool(
         best.collision_free)
+    # planned on a mesh unless the evaluate stage says how the object was seen
+    row.update(perception="mesh", truth_touched=None, truth_rms_mm=None,
+               truth_collision_free=None, truth_clearance=None, truth_shift_mm=None)
     return row
 
 
