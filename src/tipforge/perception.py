@@ -378,9 +378,14 @@ def perception_of(obj: Any) -> str:
 
 def object_mesh(obj: Any) -> trimesh.Trimesh:
     """The mesh that stands for a catalog object where one is drawn or weighed: its true mesh
-    (a ``views:`` entry's too), or a cloud file's Poisson surface."""
+    (a ``views:`` entry's too), or a cloud file's Poisson surface (built alone: drawing needs
+    no unseen-surface samples)."""
     from tipforge.shapes import build_mesh
 
     if obj.cloud is None:
         return build_mesh(obj)
-    return perceive_object(obj).solid
+    cloud = file_cloud(obj)  # its errors name the object
+    try:
+        return poisson_solid(cloud)
+    except GeometryError as exc:
+        raise GeometryError(f"object {obj.name!r}: {exc}") from exc
