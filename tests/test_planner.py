@@ -4,6 +4,7 @@ import csv
 import re
 from functools import partial
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -567,6 +568,7 @@ def test_the_compiled_sweep_equals_the_numpy_loop(tips):
     assert np.array_equal(plain.inside, fast.inside) and plain.screen == ()
 
 
+@pytest.mark.slow
 def test_a_refused_best_gives_way_to_the_next_grasp_and_all_refused_is_infeasible(tips):
     """The planner's accept test (the evaluate stage passes the stability model's rest pose):
     a best grasp it refuses gives way to the next grasp it accepts, the note says so; refusing
@@ -585,6 +587,50 @@ def test_a_refused_best_gives_way_to_the_next_grasp_and_all_refused_is_infeasibl
     none = plan(box, tips["flat"], tips["flat"], SMALL, rng=0,
                 accept=lambda grasps: [False] * len(grasps))
     assert not none.feasible and "no grasp the pads hold at rest" in none.note
+
+
+@pytest.mark.slow
+def test_a_search_past_refused_places_returns_a_grasp_away_from_them(tips):
+    """Once the accept test has refused every grasp found, the planner searches again with
+    each refused grasp's neighbourhood taken: the same search that returned a refused place
+    now returns a grasp the gripper executes, farther than distinct_distance from each."""
+    box = trimesh.creation.box(extents=[0.03, 0.12, 0.12])  # one face pair fits the gripper
+    plain = plan(box, tips["flat"], tips["flat"], SMALL, rng=0)
+    refused = list(plain.top)
+    assert len(refused) >= 2
+
+    def searched(excluded):  # as plan(rng=0) draws: one generator for the scene and centres
+        gen = np.random.default_rng(0)
+        scene = S.prepare(box, tips["flat"], tips["flat"], SMALL, gen, None,
+                          lambda grasps: [True] * len(grasps))
+        scene.unheld.extend(refused)
+        counts = [P.new_counts() for _ in range(SMALL.levels)]
+        if excluded:
+            return P._held_elsewhere(scene, "screened", None, gen, counts)
+        found = P._centres_searched(scene, "screened", None, gen, counts)[1]
+        return P._merged(found, SMALL.levels)[0], found, 0
+
+    def near(g):
+        return S.near_grasps(refused, g.c1[None], g.c2[None], SMALL.distinct_distance)[0]
+
+    again, _, _ = searched(False)
+    assert near(again)  # the same search without the exclusion: a refused place again
+    best, made, rounds = searched(True)
+    assert best is not None and 1 <= rounds <= P.HELD_ROUNDS and made
+    assert best.collision_free and not near(best)
+
+
+def test_near_grasps_equals_the_pairwise_distances():
+    """near_grasps against a loop over every (candidate, grasp), either finger order."""
+    rng = np.random.default_rng(3)
+    grasps = [SimpleNamespace(c1=rng.uniform(-0.02, 0.02, 3), c2=rng.uniform(-0.02, 0.02, 3))
+              for _ in range(7)]  # near_grasps reads the contacts only
+    c1, c2 = rng.uniform(-0.02, 0.02, (200, 3)), rng.uniform(-0.02, 0.02, (200, 3))
+    fast = S.near_grasps(grasps, c1, c2, 0.01)
+    slow = [any(min(max(np.linalg.norm(a - g.c1), np.linalg.norm(b - g.c2)),
+                    max(np.linalg.norm(a - g.c2), np.linalg.norm(b - g.c1))) < 0.01
+                for g in grasps) for a, b in zip(c1, c2, strict=True)]
+    assert fast.tolist() == slow and 0 < sum(slow) < len(slow)
 
 
 def test_the_stability_models_rest_pose_as_the_planners_accept_test(tips):

@@ -59,6 +59,9 @@ class Scene:
     #: the plan's acceptance test of the grasps it returns (None: none), and those it refused
     accept: Accept | None = None
     unheld: list[Grasp] = field(default_factory=list)
+    #: refused grasps whose neighbourhoods (contacts within ``distinct_distance``) a search
+    #: for a held grasp treats as taken (:func:`tipforge.planner.plan`, once all were refused)
+    excluded: list[Grasp] = field(default_factory=list)
     #: what a sensor saw, on a perceived object (:mod:`tipforge.perception`): the mesh is then
     #: the space that may be occupied, and a contact counts only on observed points
     observed: Observed | None = None
@@ -229,7 +232,23 @@ class Collisions:
         for k, c, ok in zip(index, out.clearance, out.free, strict=True):
             self.clearance[int(k)] = float(c)
             self.accepted[int(k)] = bool(ok)
-        return out.free
+        if not scene.excluded:
+            return out.free
+        # the gripper's verdict stays the candidate's; the search passes over refused places
+        return out.free & ~near_grasps(scene.excluded, level.pairs.c1[p], level.pairs.c2[p],
+                                       scene.params.distinct_distance)
+
+
+def near_grasps(grasps: list[Grasp], c1: FloatArray, c2: FloatArray, distance: float
+                ) -> np.ndarray:
+    """(n,) bool: whether contacts ``c1``, ``c2`` (n, 3) lie within ``distance`` of some grasp
+    of ``grasps``' contacts, either way round (the fingers are a pair)."""
+    g1 = np.array([g.c1 for g in grasps])[None]           # (1, m, 3)
+    g2 = np.array([g.c2 for g in grasps])[None]
+    a, b = np.asarray(c1)[:, None], np.asarray(c2)[:, None]  # (n, 1, 3)
+    same = np.maximum(np.linalg.norm(a - g1, axis=2), np.linalg.norm(b - g2, axis=2))
+    flipped = np.maximum(np.linalg.norm(a - g2, axis=2), np.linalg.norm(b - g1, axis=2))
+    return (np.minimum(same, flipped) < distance).any(axis=1)
 
 
 # --- one level ------------------------------------------------------------------------------------

@@ -80,7 +80,7 @@ from tipforge.planner_params import (
     PlannerError,
     PlannerParams,
 )
-from tipforge.top_grasps import distinct_grasps, final_best
+from tipforge.top_grasps import distinct_grasps, final_best, first_held, with_clearance
 
 # the planner's public vocabulary, used as ``tipforge.planner.X``
 __all__ = ["ANTIPODAL", "CENTRE_MODES", "CROSSINGS", "MAX_WIDEN", "Accept", "Centre", "Grasp",
@@ -199,6 +199,31 @@ def _centres_searched(scene: Scene, method: str, centres: ArrayLike | None,
     return candidates, found
 
 
+#: Searches for a held grasp once the ``accept`` test refused every grasp the gripper
+#: executes among those found: each searches again (widening as the first search does), the
+#: neighbourhoods of all refused grasps treated as taken, and asks the best grasps it finds.
+#: A finer grid's candidates are near copies of fewer places, so without these it lost
+#: grasps (docs/benchmarks.md, the planner grid); the rounds cost a plan that had none.
+HELD_ROUNDS = 2
+
+
+def _held_elsewhere(scene: Scene, method: str, centres: ArrayLike | None,
+                    gen: np.random.Generator, counts: list[dict[str, int]]
+                    ) -> tuple[Grasp | None, list[_Search], int]:
+    """The best held grasp away from every refused one, the searches made for it, and the
+    rounds used (``HELD_ROUNDS`` when none was found)."""
+    made: list[_Search] = []
+    for round_ in range(1, HELD_ROUNDS + 1):
+        scene.excluded[:] = scene.unheld
+        found = _centres_searched(scene, method, centres, gen, counts)[1]
+        made.extend(found)
+        held = first_held(scene, _merged(found, scene.params.levels)[1],
+                          scene.params.distinct_distance)
+        if held is not None:
+            return with_clearance(scene, [held])[0], made, round_
+    return None, made, HELD_ROUNDS
+
+
 def widened_grid(iterations: int, round_: int) -> tuple[int, int]:
     """Level 1's samples per α, β range and of t in widening round ``round_``
     (``PlannerParams.widen``): round 1 twice the pointings (the approach directions, where a
@@ -209,25 +234,34 @@ def widened_grid(iterations: int, round_: int) -> tuple[int, int]:
 
 def search_note(params: PlannerParams, best: Grasp | None, rounds: int,
                 counts: list[dict[str, int]], centres: int, unheld: int = 0,
-                rule: str = "") -> str:
+                rule: str = "", held_rounds: int = 0) -> str:
     """How the search ended, when that is news (:attr:`GraspPlan.note`): ``rounds`` of
     widening were needed to find ``best``, grasps the ``accept`` test refused (``unheld``),
-    or why none was found; then ``rule``, how a perceived object's unseen side was treated."""
+    ``held_rounds`` searches past the refused grasps' places, or why none was found; then
+    ``rule``, how a perceived object's unseen side was treated."""
     told = _search_outcome(params, best, rounds, counts, centres, unheld)
+    if held_rounds:
+        told += (f" (found by searching past the refused grasps' places, {held_rounds} of "
+                 f"{HELD_ROUNDS} rounds)" if best is not None else
+                 f" (none either in {HELD_ROUNDS} searches past their places)")
     return f"{told}; {rule}".strip("; ") if rule else told
 
 
 def _search_outcome(params: PlannerParams, best: Grasp | None, rounds: int,
                     counts: list[dict[str, int]], centres: int, unheld: int) -> str:
-    refused = (f"; {unheld} better grasps the gripper executes are not held at rest by the "
-               f"pads (the stability model)" if unheld else "")
+    some = "1 better grasp the gripper executes is" if unheld == 1 else (
+        f"{unheld} better grasps the gripper executes are")
+    refused = (f"; {some} not held at rest by the pads (the stability model)" if unheld
+               else "")
     if best is not None:
         found = "" if rounds == 0 else (f"found after widening the search ({rounds} of "
                                         f"{params.widen} rounds)")
         return (found + refused).lstrip("; ")
     if unheld:
-        return (f"no grasp the pads hold at rest: the {unheld} best grasps the gripper "
-                f"executes are each squeezed out under no load (the stability model)")
+        which = ("the one grasp the gripper executes is" if unheld == 1 else
+                 f"the {unheld} best grasps the gripper executes are each")
+        return (f"no grasp the pads hold at rest: {which} squeezed out under no load (the "
+                f"stability model)")
     lines, pairs = counts[0]["lines"], counts[0]["feasible_lines"]
     unobserved = sum(c.get("unobserved", 0) for c in counts)
     if pairs == 0 and unobserved:
@@ -308,8 +342,14 @@ def plan(
     top = distinct_grasps(scene, everything, params.top_k, params.distinct_distance)
     best = final_best(scene, best, top)
     widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
+    held_rounds = 0
+    if best is None and scene.unheld and params.gripper is not None:
+        best, again, held_rounds = _held_elsewhere(scene, method, centres, gen, counts)
+        top = () if best is None else (best,)
+        searched = _merged(found + again, params.levels)[2]
+        found = found + again
     note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld),
-                       "" if observed is None else observed.rule)
+                       "" if observed is None else observed.rule, held_rounds)
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),

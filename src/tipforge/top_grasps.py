@@ -9,7 +9,7 @@ import numpy as np
 
 from tipforge.grasp import Grasp
 from tipforge.gripper import collision_free
-from tipforge.plan_scene import Scene
+from tipforge.plan_scene import Scene, near_grasps
 
 #: Candidates the top-k list tests for the gripper at most, beyond what the search tested:
 #: the list is a convenience beside the best grasp, not worth an unbounded search.
@@ -23,13 +23,26 @@ def grasp_key(g: Grasp) -> tuple[float, ...]:
 #: Candidates, by objective, among which the top-k list is chosen.
 TOP_POOL = 256
 
+#: When the ``accept`` test refuses every grasp of the pool the gripper executes, the search
+#: for a held grasp goes on down the whole ranked list, asking only grasps farther than
+#: ``distinct_distance`` from every refused one (a refused grasp's near copies sit on the
+#: same pads' footing), at most this many more asks and gripper checks. Without it a finer
+#: grid lost grasps: its pool is near copies of fewer places (docs/benchmarks.md, the planner
+#: grid: 68 of 70 shipped plans at iter 9, 60 at 12, 64 at 13). Each ask is one settle of the
+#: stability model (about 850 poses).
+HELD_SEARCH_ASKS = 48
+HELD_SEARCH_CHECKS = 256
+#: Grasps asked together (one batched settle, one batched gripper check).
+HELD_SEARCH_BATCH = 8
+
 
 def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
                     ) -> tuple[Grasp, ...]:
     """The ``k`` best grasps by objective whose contacts differ by ``distance``, each accepted
     by the gripper's check (tested now, in batches, where the search did not): among the
     ``TOP_POOL`` best candidates, testing at most ``TOP_CHECKS`` of them."""
-    pool = sorted(grasps, key=lambda g: g.objective)[:TOP_POOL]
+    ordered = sorted(grasps, key=lambda g: g.objective)
+    pool = ordered[:TOP_POOL]
     if not pool:
         return ()
     c1 = np.array([g.c1 for g in pool])
@@ -67,10 +80,44 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
                 alive &= ~near[j]
                 if len(chosen) == k:
                     break
+    chosen_grasps: list[Grasp] = [pool[i] for i in chosen]
+    if not chosen and scene.unheld:
+        further = first_held(scene, pool + ordered[TOP_POOL:], distance)
+        chosen_grasps = [] if further is None else [further]
     # the search certified the verdicts; the returned grasps get their clearance resolved (the
     # same verdict by construction: tipforge.collision, "One verdict")
-    return tuple(sorted(with_clearance(scene, [pool[i] for i in chosen]),
+    return tuple(sorted(with_clearance(scene, chosen_grasps),
                         key=lambda g: g.objective))
+
+
+def first_held(scene: Scene, ordered: list[Grasp], distance: float) -> Grasp | None:
+    """The best grasp of ``ordered`` (by objective) that the gripper executes and the
+    ``accept`` test holds, asking only grasps farther than ``distance`` from every grasp it
+    refused so far (``scene.unheld``), in batches, within ``HELD_SEARCH_ASKS`` asks and
+    ``HELD_SEARCH_CHECKS`` gripper checks; None when none is found within them."""
+    asks = checks = 0
+    i = 0
+    while i < len(ordered) and asks < HELD_SEARCH_ASKS and checks < HELD_SEARCH_CHECKS:
+        batch: list[Grasp] = []
+        while i < len(ordered) and len(batch) < HELD_SEARCH_BATCH:
+            g = ordered[i]
+            i += 1
+            if g.collision_free is not False and not near_any(g, scene.unheld + batch,
+                                                                distance):
+                batch.append(g)
+        checks += sum(g.collision_free is None for g in batch)
+        checked = checked_all(scene, batch)
+        asks += sum(g.collision_free is not False for g in checked)
+        for g, ok in zip(checked, returnable(scene, checked), strict=True):
+            if ok:
+                return g
+    return None
+
+
+def near_any(g: Grasp, others: list[Grasp], distance: float) -> bool:
+    """Whether ``g``'s contacts lie within ``distance`` of some grasp of ``others``'."""
+    return bool(others) and bool(near_grasps(others, np.array([g.c1]), np.array([g.c2]),
+                                             distance)[0])
 
 
 def returnable(scene: Scene, grasps: list[Grasp]) -> list[bool]:
@@ -128,7 +175,8 @@ def final_best(scene: Scene, best: Grasp | None, top: tuple[Grasp, ...]) -> Gras
     same = [g for g in top if grasp_key(g) == grasp_key(best)]
     if same:
         return same[0]
-    if not returnable(scene, [best])[0]:
+    refused = any(grasp_key(g) == grasp_key(best) for g in scene.unheld)  # asked once
+    if refused or not returnable(scene, [best])[0]:
         return top[0] if top else None
     return with_clearance(scene, [best])[0]
 
