@@ -207,6 +207,21 @@ def _centres_searched(scene: Scene, method: str, centres: ArrayLike | None,
 HELD_ROUNDS = 2
 
 
+def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.random.Generator,
+              counts: list[dict[str, int]], found: list[_Search]
+              ) -> tuple[Grasp | None, tuple[Grasp, ...], list[_Search], int]:
+    """The grasp a plan returns, its top list, every search made, and the rounds searched past
+    refused places (:func:`_held_elsewhere`, only where every grasp found was refused)."""
+    p = scene.params
+    best, everything, _ = _merged(found, p.levels)
+    top = distinct_grasps(scene, everything, p.top_k, p.distinct_distance)
+    best = final_best(scene, best, top)
+    if best is not None or not scene.unheld or p.gripper is None:
+        return best, top, found, 0
+    best, again, rounds = _held_elsewhere(scene, method, centres, gen, counts)
+    return best, () if best is None else (best,), found + again, rounds
+
+
 def _held_elsewhere(scene: Scene, method: str, centres: ArrayLike | None,
                     gen: np.random.Generator, counts: list[dict[str, int]]
                     ) -> tuple[Grasp | None, list[_Search], int]:
@@ -338,16 +353,9 @@ def plan(
     scene = prepare(mesh, tip_a, tip_b, params, gen, search_frame, accept, observed)
     counts = [new_counts() for _ in range(params.levels)]
     candidates, found = _centres_searched(scene, method, centres, gen, counts)
-    best, everything, searched = _merged(found, params.levels)
-    top = distinct_grasps(scene, everything, params.top_k, params.distinct_distance)
-    best = final_best(scene, best, top)
     widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
-    held_rounds = 0
-    if best is None and scene.unheld and params.gripper is not None:
-        best, again, held_rounds = _held_elsewhere(scene, method, centres, gen, counts)
-        top = () if best is None else (best,)
-        searched = _merged(found + again, params.levels)[2]
-        found = found + again
+    best, top, found, held_rounds = _returned(scene, method, centres, gen, counts, found)
+    searched = _merged(found, params.levels)[2]
     note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld),
                        "" if observed is None else observed.rule, held_rounds)
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
