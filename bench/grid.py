@@ -19,8 +19,14 @@ by measurement. Two parts:
    planner residual of the designed plans over the median residual of the training areas
    against their fingertips).
 
+3. ``--paired A,B``: seconds per plan at iter A and at iter B timed back to back, the order
+   alternating, on the shipped benchmark (III-III and flat-flat, both modes): the median of
+   the per-plan ratios B / A, which a loaded machine's drift does not move as it moves the
+   curve's seconds.
+
 Usage: python bench/grid.py [--set shipped|shared|both] [--iters 9,12,16,24]
        python bench/grid.py --runs RUN_BEFORE RUN_AFTER
+       python bench/grid.py --paired 9,13
 Final line: one JSON object with the figures.
 """
 
@@ -159,6 +165,32 @@ def _f(x: float | None, width: int = 13, fmt: str = ".3f") -> str:
     return f"{'-' if x is None else format(x, fmt):>{width}}"
 
 
+def paired(tips: dict, a: int, b: int) -> dict:
+    """Per-plan seconds at iter ``a`` and ``b``, each plan timed back to back at both, the
+    order alternating; per mode the median ratio b / a."""
+    rows = []
+    for i, (name, mesh) in enumerate(shipped_meshes().items()):
+        for pair in (("III", "III"), ("flat", "flat")):
+            for mode in ("realistic", "paper"):
+                order = (a, b) if i % 2 == 0 else (b, a)
+                secs = {it: one_plan(mesh, tips, pair, mode, it).seconds for it in order}
+                rows.append({"object": name, "pair": "-".join(pair), "mode": mode,
+                             "ratio": secs[b] / secs[a], a: secs[a], b: secs[b]})
+                print(f"{name:<14} {'-'.join(pair):<10} {mode:<9} iter {a}: {secs[a]:6.2f} s"
+                      f"  iter {b}: {secs[b]:6.2f} s  ratio {secs[b] / secs[a]:.2f}",
+                      flush=True)
+    out = {}
+    for mode in ("realistic", "paper"):
+        sel = [r for r in rows if r["mode"] == mode]
+        out[mode] = {"median_ratio": float(np.median([r["ratio"] for r in sel])),
+                     f"median_s_{a}": float(np.median([r[a] for r in sel])),
+                     f"median_s_{b}": float(np.median([r[b] for r in sel]))}
+        print(f"{mode}: median seconds per plan {out[mode][f'median_s_{a}']:.2f} (iter {a}) "
+              f"-> {out[mode][f'median_s_{b}']:.2f} (iter {b}), median per-plan ratio "
+              f"{out[mode]['median_ratio']:.2f}", flush=True)
+    return out
+
+
 def run_figures(run_dir: Path) -> dict:
     """The figures of one finished run that a grid change can move."""
     from reports.summary import (
@@ -242,6 +274,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", choices=("shipped", "shared", "both"), default="both")
     ap.add_argument("--iters", default=",".join(map(str, CURVE)))
+    ap.add_argument("--paired", help="two iters, e.g. 9,13: per-plan seconds back to back")
     ap.add_argument("--rows", type=Path, help="write every plan's row here (JSON)")
     ap.add_argument("--runs", nargs=2, type=Path, metavar=("BEFORE", "AFTER"))
     args = ap.parse_args()
@@ -250,6 +283,12 @@ def main() -> None:
         print_runs(before, after)
         print(json.dumps({"bench": "grid", "part": "runs", "before": before, "after": after},
                          default=str))
+        return
+    if args.paired:
+        a, b = (int(x) for x in args.paired.split(","))
+        tips = designs()[0]
+        warm_up(tips)
+        print(json.dumps({"bench": "grid", "part": "paired", "figures": paired(tips, a, b)}))
         return
     iters = tuple(int(x) for x in args.iters.split(","))
     if args.set != "shipped" and not SHARED.is_dir():

@@ -584,9 +584,17 @@ def test_a_refused_best_gives_way_to_the_next_grasp_and_all_refused_is_infeasibl
     assert r.feasible and grasp_key(r.best) != first
     assert r.best.objective >= plain.best.objective
     assert all(grasp_key(g) != first for g in r.top) and "not held at rest" in r.note
-    none = plan(box, tips["flat"], tips["flat"], SMALL, rng=0,
-                accept=lambda grasps: [False] * len(grasps))
+    asked: list = []
+
+    def refuse_all(grasps):
+        asked.extend(grasps)
+        return [False] * len(grasps)
+
+    none = plan(box, tips["flat"], tips["flat"], PlannerParams(iterations=5, levels=2), rng=0,
+                accept=refuse_all)
     assert not none.feasible and "no grasp the pads hold at rest" in none.note
+    assert f"none either in {P.HELD_ROUNDS} searches past their places" in none.note
+    assert len({grasp_key(g) for g in asked}) == len(asked)  # none asked twice
 
 
 @pytest.mark.slow
@@ -618,6 +626,9 @@ def test_a_search_past_refused_places_returns_a_grasp_away_from_them(tips):
     best, made, rounds = searched(True)
     assert best is not None and 1 <= rounds <= P.HELD_ROUNDS and made
     assert best.collision_free and not near(best)
+    # the searches themselves moved off the refused places (not only the asking after them)
+    own = [f.best for f in made if f.best is not None]
+    assert own and not any(near(g) for g in own)
 
 
 def test_near_grasps_equals_the_pairwise_distances():

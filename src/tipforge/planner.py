@@ -199,14 +199,6 @@ def _centres_searched(scene: Scene, method: str, centres: ArrayLike | None,
     return candidates, found
 
 
-#: Searches for a held grasp once the ``accept`` test refused every grasp the gripper
-#: executes among those found: each searches again (widening as the first search does), the
-#: neighbourhoods of all refused grasps treated as taken, and asks the best grasps it finds.
-#: A finer grid's candidates are near copies of fewer places, so without these it lost
-#: grasps (docs/benchmarks.md, the planner grid); the rounds cost a plan that had none.
-HELD_ROUNDS = 2
-
-
 def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.random.Generator,
               counts: list[dict[str, int]], found: list[_Search]
               ) -> tuple[Grasp | None, tuple[Grasp, ...], list[_Search], int]:
@@ -218,8 +210,30 @@ def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.rand
     best = final_best(scene, best, top)
     if best is not None or not scene.unheld or p.gripper is None:
         return best, top, found, 0
-    best, again, rounds = _held_elsewhere(scene, method, centres, gen, counts)
+    # the held rounds' work is not the plan's level counts (those count the gripper's
+    # rejections, and the rounds reject refused places too): the note tells of them
+    best, again, rounds = _held_elsewhere(scene, method, centres, gen,
+                                          [new_counts() for _ in counts])
     return best, () if best is None else (best,), found + again, rounds
+
+
+#: Searches for a held grasp once the ``accept`` test refused every grasp the gripper
+#: executes among those found: each searches again (widening as the first search does), the
+#: neighbourhoods of all refused grasps treated as taken, and asks the best grasps it finds.
+#: A finer grid's candidates are near copies of fewer places, so without these it lost
+#: grasps (docs/benchmarks.md, the planner grid); the rounds cost only a plan that had none.
+HELD_ROUNDS = 2
+
+
+def _every_centre(candidates: list[Centre], found: list[_Search]) -> list[Centre]:
+    """The candidate centres, then those the held rounds drew beside them."""
+    seen = {c.point.tobytes() for c in candidates}
+    out = list(candidates)
+    for c in (c for f in found for c in f.centres):
+        if c.point.tobytes() not in seen:
+            seen.add(c.point.tobytes())
+            out.append(c)
+    return out
 
 
 def _held_elsewhere(scene: Scene, method: str, centres: ArrayLike | None,
@@ -228,15 +242,18 @@ def _held_elsewhere(scene: Scene, method: str, centres: ArrayLike | None,
     """The best held grasp away from every refused one, the searches made for it, and the
     rounds used (``HELD_ROUNDS`` when none was found)."""
     made: list[_Search] = []
-    for round_ in range(1, HELD_ROUNDS + 1):
-        scene.excluded[:] = scene.unheld
-        found = _centres_searched(scene, method, centres, gen, counts)[1]
-        made.extend(found)
-        held = first_held(scene, _merged(found, scene.params.levels)[1],
-                          scene.params.distinct_distance)
-        if held is not None:
-            return with_clearance(scene, [held])[0], made, round_
-    return None, made, HELD_ROUNDS
+    try:
+        for round_ in range(1, HELD_ROUNDS + 1):
+            scene.excluded[:] = scene.unheld
+            found = _centres_searched(scene, method, centres, gen, counts)[1]
+            made.extend(found)
+            ranked = sorted(_merged(found, scene.params.levels)[1], key=lambda g: g.objective)
+            held = first_held(scene, ranked, scene.params.distinct_distance)
+            if held is not None:
+                return with_clearance(scene, [held])[0], made, round_
+        return None, made, HELD_ROUNDS
+    finally:
+        scene.excluded.clear()
 
 
 def widened_grid(iterations: int, round_: int) -> tuple[int, int]:
@@ -273,8 +290,8 @@ def _search_outcome(params: PlannerParams, best: Grasp | None, rounds: int,
                                         f"{params.widen} rounds)")
         return (found + refused).lstrip("; ")
     if unheld:
-        which = ("the one grasp the gripper executes is" if unheld == 1 else
-                 f"the {unheld} best grasps the gripper executes are each")
+        which = ("the one grasp asked that the gripper executes is" if unheld == 1 else
+                 f"each of the {unheld} grasps asked that the gripper executes is")
         return (f"no grasp the pads hold at rest: {which} squeezed out under no load (the "
                 f"stability model)")
     lines, pairs = counts[0]["lines"], counts[0]["feasible_lines"]
@@ -361,7 +378,8 @@ def plan(
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),
-                     centres=np.array([c.point for c in candidates]), com=scene.com,
+                     centres=np.array([c.point for c in _every_centre(candidates, found)]),
+                     com=scene.com,
                      searched_centres=np.array([c.point for f in found for c in f.centres]
                                                ).reshape(-1, 3),
                      seconds=time.perf_counter() - t0, method=method, mode=params.mode,

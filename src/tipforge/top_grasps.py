@@ -53,6 +53,9 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
                          np.linalg.norm(c2[:, None] - c1[None], axis=2))
     near = np.minimum(same, flipped) < distance           # (n, n)
     alive = np.ones(len(pool), dtype=bool)
+    copies: dict[tuple[float, ...], list[int]] = {}  # one candidate reached twice is asked once
+    for i, g in enumerate(pool):
+        copies.setdefault(grasp_key(g), []).append(i)
     chosen: list[int] = []
     tested = 0
     while alive.any() and len(chosen) < k:
@@ -75,6 +78,7 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
         held = returnable(scene, checked)
         for j, g, ok in zip(batch, checked, held, strict=True):
             pool[j] = g
+            alive[copies[grasp_key(g)]] = False
             if ok and not (chosen and near[j, chosen].any()):
                 chosen.append(j)
                 alive &= ~near[j]
@@ -93,24 +97,32 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
 def first_held(scene: Scene, ordered: list[Grasp], distance: float) -> Grasp | None:
     """The best grasp of ``ordered`` (by objective) that the gripper executes and the
     ``accept`` test holds, asking only grasps farther than ``distance`` from every grasp it
-    refused so far (``scene.unheld``), in batches, within ``HELD_SEARCH_ASKS`` asks and
-    ``HELD_SEARCH_CHECKS`` gripper checks; None when none is found within them."""
+    refused so far (``scene.unheld``, which gains those refused before the one held), in
+    batches, within ``HELD_SEARCH_ASKS`` asks and ``HELD_SEARCH_CHECKS`` gripper checks; None
+    when none is found within them."""
+    if scene.accept is None:
+        return None
     asks = checks = 0
     i = 0
     while i < len(ordered) and asks < HELD_SEARCH_ASKS and checks < HELD_SEARCH_CHECKS:
         batch: list[Grasp] = []
-        while i < len(ordered) and len(batch) < HELD_SEARCH_BATCH:
+        unchecked = 0
+        refused = {grasp_key(g) for g in scene.unheld}
+        while (i < len(ordered) and len(batch) < min(HELD_SEARCH_BATCH, HELD_SEARCH_ASKS - asks)
+               and unchecked < HELD_SEARCH_CHECKS - checks):
             g = ordered[i]
             i += 1
-            if g.collision_free is not False and not near_any(g, scene.unheld + batch,
-                                                                distance):
+            if (g.collision_free is not False and grasp_key(g) not in refused
+                    and not near_any(g, scene.unheld + batch, distance)):
                 batch.append(g)
-        checks += sum(g.collision_free is None for g in batch)
-        checked = checked_all(scene, batch)
-        asks += sum(g.collision_free is not False for g in checked)
-        for g, ok in zip(checked, returnable(scene, checked), strict=True):
+                unchecked += g.collision_free is None
+        checks += unchecked
+        free = [g for g in checked_all(scene, batch) if g.collision_free is not False]
+        asks += len(free)
+        for g, ok in zip(free, scene.accept(free) if free else [], strict=True):
             if ok:
-                return g
+                return g  # those after it in the batch are worse: not counted as refused
+            scene.unheld.append(g)
     return None
 
 
