@@ -54,8 +54,8 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
     near = np.minimum(same, flipped) < distance           # (n, n)
     alive = np.ones(len(pool), dtype=bool)
     copies: dict[tuple[float, ...], list[int]] = {}  # one candidate reached twice is asked once
-    for i, g in enumerate(pool):
-        copies.setdefault(grasp_key(g), []).append(i)
+    for n, g in enumerate(pool):
+        copies.setdefault(grasp_key(g), []).append(n)
     chosen: list[int] = []
     tested = 0
     while alive.any() and len(chosen) < k:
