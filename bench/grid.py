@@ -144,6 +144,26 @@ def curve_summary(rows: list[dict]) -> dict:
     return out
 
 
+def joint_knee(summary: dict) -> dict[str, int | None]:
+    """Per mode, the smallest iter within KNEE_TOLERANCE of the finest grid's median designed
+    residual on every set measured."""
+    out: dict[str, int | None] = {}
+    for mode in ("realistic", "paper"):
+        sets = [v["by_iter"] for k, v in summary.items() if k.endswith("/" + mode)]
+        iters = sorted({int(it) for table in sets for it in table}, key=int)
+        out[mode] = next((it for it in iters if sets and all(_within(t, it) for t in sets)),
+                         None)
+    return out
+
+
+def _within(table: dict, it: int) -> bool:
+    keys = sorted(table, key=int)
+    finest = table[keys[-1]]["median_rms_designed_mm"]
+    at = table.get(it, table.get(str(it)))
+    return (at is not None and finest is not None and at["median_rms_designed_mm"] is not None
+            and at["median_rms_designed_mm"] <= finest * (1 + KNEE_TOLERANCE))
+
+
 def _ratio(a: float | None, b: float | None) -> float | None:
     return None if a is None or not b else a / b
 
@@ -275,6 +295,8 @@ def main() -> None:
     ap.add_argument("--set", choices=("shipped", "shared", "both"), default="both")
     ap.add_argument("--iters", default=",".join(map(str, CURVE)))
     ap.add_argument("--paired", help="two iters, e.g. 9,13: per-plan seconds back to back")
+    ap.add_argument("--summaries", nargs="+", type=Path, metavar="LOG",
+                    help="combine the curves of earlier runs (their logs' last lines)")
     ap.add_argument("--rows", type=Path, help="write every plan's row here (JSON)")
     ap.add_argument("--runs", nargs=2, type=Path, metavar=("BEFORE", "AFTER"))
     args = ap.parse_args()
@@ -283,6 +305,17 @@ def main() -> None:
         print_runs(before, after)
         print(json.dumps({"bench": "grid", "part": "runs", "before": before, "after": after},
                          default=str))
+        return
+    if args.summaries:
+        summary = {}
+        for log in args.summaries:
+            last = [x for x in log.read_text().splitlines() if x.startswith("{")][-1]
+            summary.update(json.loads(last)["summary"])
+        print_curve(summary)
+        knees = joint_knee(summary)
+        print(f"knee on every set: {knees}")
+        print(json.dumps({"bench": "grid", "part": "curve", "summary": summary,
+                          "joint_knee": knees}))
         return
     if args.paired:
         a, b = (int(x) for x in args.paired.split(","))
@@ -303,9 +336,12 @@ def main() -> None:
         rows += curve("shared", shared_meshes(), tips, SHARED_PAIRS, iters)
     summary = curve_summary(rows)
     print_curve(summary)
+    knees = joint_knee(summary)
+    print(f"knee on every set: {knees}")
     if args.rows:
         args.rows.write_text(json.dumps(rows))
-    print(json.dumps({"bench": "grid", "part": "curve", "summary": summary}))
+    print(json.dumps({"bench": "grid", "part": "curve", "summary": summary,
+                      "joint_knee": knees}))
 
 
 if __name__ == "__main__":

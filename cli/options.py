@@ -22,7 +22,10 @@ RunsRoot = Annotated[str, typer.Option(
 Seed = Annotated[int, typer.Option(help="Seed of all sampling (an integer ≥ 0)")]
 Density = Annotated[float, typer.Option(help="Surface samples per m²")]
 FixedK = Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
-Iterations = Annotated[int, typer.Option(help="Planner samples per range (Algorithm 2)")]
+Iterations = Annotated[int, typer.Option(
+    help="Planner samples per range (Algorithm 2); keep it odd (the search frame's axes stay "
+         "on the grid); 13 buys a few percent of residual at 1.4× the planning time "
+         "(docs/benchmarks.md)")]
 Hops = Annotated[int, typer.Option(
     help="Basin hops of each fingertip's design: a count (the same seed, the same design); "
          "more are never worse and cost more (docs/benchmarks.md)")]
