@@ -1,5 +1,5 @@
 """Benchmark: the pipeline's planner grid (``iter``, samples per range of Algorithm 2), chosen
-by measurement. Two parts:
+by measurement. Three parts:
 
 1. ``curve`` (default): quality against time over iter = 9, 12, 16, 24 on the shipped benchmark
    (every pipeline pair: the three designed fingertips of the shipped training catalog's
@@ -172,8 +172,8 @@ def print_curve(summary: dict) -> None:
     for key, v in summary.items():
         print(f"\n{key} (knee: iter {v['knee']}, within {KNEE_TOLERANCE:.0%} of the finest "
               f"grid's median designed residual)")
-        print(f"  {'iter':>4} {'planned':>9} {'designed mm':>12} {'x iter 9':>8} "
-              f"{'flat mm':>8} {'s/plan':>7} {'x iter 9':>8}")
+        print(f"  {'iter':>4} {'planned':>9} {'designed mm':>12} {'x first':>8} "
+              f"{'flat mm':>8} {'s/plan':>7} {'x first':>8}")
         for it, t in v["by_iter"].items():
             print(f"  {it:>4} {t['feasible']:>4}/{t['plans']:<4} {_f(t['median_rms_designed_mm'])}"
                   f"{_f(t['rms_ratio'], 9, '.2f')}{_f(t['median_rms_flat_mm'], 9)}"
@@ -256,7 +256,11 @@ def print_runs(before: dict, after: dict) -> None:
           f"{'median break N':>16} {'wins: force':>13} {'robustness':>12}")
     wins_b = {w["pair"]: w for w in before["wins"]}
     wins_a = {w["pair"]: w for w in after["wins"]}
-    for pb, pa in zip(b["pairs"], a["pairs"], strict=True):
+    after_pairs = {r["pair"]: r for r in a["pairs"]}
+    for pb in b["pairs"]:  # the pairs both runs evaluated, the first run's order
+        pa = after_pairs.get(pb["pair"])
+        if pa is None:
+            continue
         wb, wa = wins_b.get(pb["pair"]), wins_a.get(pa["pair"])
         force = (f"{wb['break_force_wins']}/{wb['objects']} -> "
                  f"{wa['break_force_wins']}/{wa['objects']}" if wb and wa else "")

@@ -24,7 +24,8 @@ Density = Annotated[float, typer.Option(help="Surface samples per m²")]
 FixedK = Annotated[int | None, typer.Option(help="Fix the number of primitives (default: elbow)")]
 Iterations = Annotated[int, typer.Option(
     help="Planner samples per range (Algorithm 2); keep it odd (the search frame's axes stay "
-         "on the grid); 13 buys a few percent of residual at 1.4× the planning time "
+         "on the grid); 13 lowers the residual by a few percent at 1.4× the realistic "
+         "planner's time (1.8× the paper's), but planned 68 of the shipped 70 against 9's 70 "
          "(docs/benchmarks.md)")]
 Hops = Annotated[int, typer.Option(
     help="Basin hops of each fingertip's design: a count (the same seed, the same design); "

@@ -114,11 +114,12 @@ DEFAULT_PRINTS = 2
 #: in the run manifest so a run is reproducible.
 DEFAULT_SEED = 20180104
 #: Planner samples per range in the pipeline's evaluate stage, chosen by measurement
-#: (bench/grid.py, docs/benchmarks.md): the residual's knee is 13 (2-8 % lower median residual
-#: than 9, at 1.38× the planning time), but the shipped run plans 70 of 70 at 9 and 68 of 70
-#: at 13, and what it recommends is the same. An odd count puts α = β = 0 (the search frame's
-#: axes) on the first level's grid, where axis-aligned objects have their antipodal lines: 12
-#: planned 60 of 70. PlannerParams' own default is 16.
+#: (bench/grid.py, docs/benchmarks.md): the residual's knee is 13 (4-9 % lower median
+#: residual than 9 on the curve, 2 % on the shipped run, at 1.38× the planning time), but the
+#: shipped run plans 70 of 70 at 9 and 68 of 70 at 13, and what it recommends is the same.
+#: An odd count puts α = β = 0 (the search frame's axes) on the first level's grid, where
+#: axis-aligned objects have their antipodal lines: 12 planned 60 of 70. PlannerParams' own
+#: default is 16.
 PIPELINE_PLANNER_ITERATIONS = 9
 #: Monte Carlo robustness samples per grasp in the evaluate stage: 24 keeps the default run
 #: of 70 plans within about two minutes here (robustness() itself defaults to 200, for a study

@@ -66,9 +66,13 @@ class GraspPlan:
     ``com`` is the object's centre of mass (uniform density; the surface's area centroid where
     the mesh is not closed). ``widened`` counts the widening rounds the search needed
     (:attr:`PlannerParams.widen`); ``note`` says how the search ended when that is news: a
-    grasp found only by widening, or why there is none (no contact pair passed the feasibility
-    tests on any line cast, or every candidate collided with the gripper until the widening
-    budget was spent).
+    grasp found only by widening, grasps the ``accept`` test refused, a grasp found only by
+    searching past the refused grasps' places, or why there is none (no contact pair passed
+    the feasibility tests on any line cast, every candidate collided with the gripper until
+    the widening budget was spent, or the accept test refused every grasp asked). Searches
+    past refused places (:func:`tipforge.planner._held_elsewhere`) add to ``searched``,
+    ``centres`` and ``searched_centres`` but not to ``levels``, and leave ``top`` the one grasp
+    they found.
     """
 
     feasible: bool

@@ -62,6 +62,8 @@ class Scene:
     #: refused grasps whose neighbourhoods (contacts within ``distinct_distance``) a search
     #: for a held grasp treats as taken (:func:`tipforge.planner.plan`, once all were refused)
     excluded: list[Grasp] = field(default_factory=list)
+    #: the centres those searches drew
+    drawn: list[Centre] = field(default_factory=list)
     #: what a sensor saw, on a perceived object (:mod:`tipforge.perception`): the mesh is then
     #: the space that may be occupied, and a contact counts only on observed points
     observed: Observed | None = None

@@ -225,11 +225,12 @@ def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.rand
 HELD_ROUNDS = 2
 
 
-def _every_centre(candidates: list[Centre], found: list[_Search]) -> list[Centre]:
-    """The candidate centres, then those the held rounds drew beside them."""
+def _every_centre(candidates: list[Centre], found: list[_Search], drawn: list[Centre]
+                  ) -> list[Centre]:
+    """The candidate centres, then those the held rounds drew (searched or not) beside them."""
     seen = {c.point.tobytes() for c in candidates}
     out = list(candidates)
-    for c in (c for f in found for c in f.centres):
+    for c in [*(c for f in found for c in f.centres), *drawn]:
         if c.point.tobytes() not in seen:
             seen.add(c.point.tobytes())
             out.append(c)
@@ -245,8 +246,9 @@ def _held_elsewhere(scene: Scene, method: str, centres: ArrayLike | None,
     try:
         for round_ in range(1, HELD_ROUNDS + 1):
             scene.excluded[:] = scene.unheld
-            found = _centres_searched(scene, method, centres, gen, counts)[1]
+            drawn, found = _centres_searched(scene, method, centres, gen, counts)
             made.extend(found)
+            scene.drawn.extend(drawn)
             ranked = sorted(_merged(found, scene.params.levels)[1], key=lambda g: g.objective)
             held = first_held(scene, ranked, scene.params.distinct_distance)
             if held is not None:
@@ -378,7 +380,8 @@ def plan(
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),
-                     centres=np.array([c.point for c in _every_centre(candidates, found)]),
+                     centres=np.array([c.point for c in _every_centre(candidates, found,
+                                                                    scene.drawn)]),
                      com=scene.com,
                      searched_centres=np.array([c.point for f in found for c in f.centres]
                                                ).reshape(-1, 3),

@@ -103,19 +103,25 @@ def first_held(scene: Scene, ordered: list[Grasp], distance: float) -> Grasp | N
     if scene.accept is None:
         return None
     asks = checks = 0
-    i = 0
-    while i < len(ordered) and asks < HELD_SEARCH_ASKS and checks < HELD_SEARCH_CHECKS:
+    rest = list(ordered)
+    while rest and asks < HELD_SEARCH_ASKS and checks < HELD_SEARCH_CHECKS:
         batch: list[Grasp] = []
+        later: list[Grasp] = []  # near a batch-mate: asked in a later batch if still apart
         unchecked = 0
         refused = {grasp_key(g) for g in scene.unheld}
-        while (i < len(ordered) and len(batch) < min(HELD_SEARCH_BATCH, HELD_SEARCH_ASKS - asks)
-               and unchecked < HELD_SEARCH_CHECKS - checks):
-            g = ordered[i]
-            i += 1
-            if (g.collision_free is not False and grasp_key(g) not in refused
-                    and not near_any(g, scene.unheld + batch, distance)):
+        for g in rest:
+            if (len(batch) >= min(HELD_SEARCH_BATCH, HELD_SEARCH_ASKS - asks)
+                    or unchecked >= HELD_SEARCH_CHECKS - checks):
+                later.append(g)
+            elif (g.collision_free is False or grasp_key(g) in refused
+                  or near_any(g, scene.unheld, distance)):
+                continue
+            elif near_any(g, batch, distance):
+                later.append(g)
+            else:
                 batch.append(g)
                 unchecked += g.collision_free is None
+        rest = later
         checks += unchecked
         free = [g for g in checked_all(scene, batch) if g.collision_free is not False]
         asks += len(free)
