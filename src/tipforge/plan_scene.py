@@ -241,16 +241,24 @@ class Collisions:
                                        scene.params.distinct_distance)
 
 
+def pair_distances(c1: FloatArray, c2: FloatArray, d1: FloatArray, d2: FloatArray
+                   ) -> FloatArray:
+    """(n, m) float: how far contact pairs ``c1``, ``c2`` (n, 3) lie from pairs ``d1``, ``d2``
+    (m, 3), the farther of the two contacts, either way round (the fingers are a pair)."""
+    a, b = np.asarray(c1)[:, None], np.asarray(c2)[:, None]  # (n, 1, 3)
+    e, f = np.asarray(d1)[None], np.asarray(d2)[None]        # (1, m, 3)
+    same = np.maximum(np.linalg.norm(a - e, axis=2), np.linalg.norm(b - f, axis=2))
+    flipped = np.maximum(np.linalg.norm(a - f, axis=2), np.linalg.norm(b - e, axis=2))
+    return np.minimum(same, flipped)
+
+
 def near_grasps(grasps: list[Grasp], c1: FloatArray, c2: FloatArray, distance: float
                 ) -> np.ndarray:
     """(n,) bool: whether contacts ``c1``, ``c2`` (n, 3) lie within ``distance`` of some grasp
-    of ``grasps``' contacts, either way round (the fingers are a pair)."""
-    g1 = np.array([g.c1 for g in grasps])[None]           # (1, m, 3)
-    g2 = np.array([g.c2 for g in grasps])[None]
-    a, b = np.asarray(c1)[:, None], np.asarray(c2)[:, None]  # (n, 1, 3)
-    same = np.maximum(np.linalg.norm(a - g1, axis=2), np.linalg.norm(b - g2, axis=2))
-    flipped = np.maximum(np.linalg.norm(a - g2, axis=2), np.linalg.norm(b - g1, axis=2))
-    return (np.minimum(same, flipped) < distance).any(axis=1)
+    of ``grasps``' contacts (:func:`pair_distances`)."""
+    apart = pair_distances(c1, c2, np.array([g.c1 for g in grasps]),
+                           np.array([g.c2 for g in grasps]))
+    return np.asarray((apart < distance).any(axis=1))
 
 
 # --- one level ------------------------------------------------------------------------------------

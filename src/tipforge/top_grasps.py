@@ -9,7 +9,7 @@ import numpy as np
 
 from tipforge.grasp import Grasp
 from tipforge.gripper import collision_free
-from tipforge.plan_scene import Scene, near_grasps
+from tipforge.plan_scene import Scene, near_grasps, pair_distances
 
 #: Candidates the top-k list tests for the gripper at most, beyond what the search tested:
 #: the list is a convenience beside the best grasp, not worth an unbounded search.
@@ -47,11 +47,7 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
         return ()
     c1 = np.array([g.c1 for g in pool])
     c2 = np.array([g.c2 for g in pool])
-    same = np.maximum(np.linalg.norm(c1[:, None] - c1[None], axis=2),
-                      np.linalg.norm(c2[:, None] - c2[None], axis=2))
-    flipped = np.maximum(np.linalg.norm(c1[:, None] - c2[None], axis=2),
-                         np.linalg.norm(c2[:, None] - c1[None], axis=2))
-    near = np.minimum(same, flipped) < distance           # (n, n)
+    near = pair_distances(c1, c2, c1, c2) < distance      # (n, n)
     alive = np.ones(len(pool), dtype=bool)
     copies: dict[tuple[float, ...], list[int]] = {}  # one candidate reached twice is asked once
     for n, g in enumerate(pool):
