@@ -225,12 +225,12 @@ def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.rand
 HELD_ROUNDS = 2
 
 
-def _every_centre(candidates: list[Centre], found: list[_Search], drawn: list[Centre]
-                  ) -> list[Centre]:
-    """The candidate centres, then those the held rounds drew (searched or not) beside them."""
+def _every_centre(candidates: list[Centre], drawn: list[Centre]) -> list[Centre]:
+    """The candidate centres (every centre the first search used is one), then those the held
+    rounds drew (searched or not) beside them."""
     seen = {c.point.tobytes() for c in candidates}
     out = list(candidates)
-    for c in [*(c for f in found for c in f.centres), *drawn]:
+    for c in drawn:
         if c.point.tobytes() not in seen:
             seen.add(c.point.tobytes())
             out.append(c)
@@ -380,8 +380,7 @@ def plan(
     return GraspPlan(feasible=best is not None, best=best, top=top, levels=tuple(counts),
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),
-                     centres=np.array([c.point for c in _every_centre(candidates, found,
-                                                                    scene.drawn)]),
+                     centres=np.array([c.point for c in _every_centre(candidates, scene.drawn)]),
                      com=scene.com,
                      searched_centres=np.array([c.point for f in found for c in f.centres]
                                                ).reshape(-1, 3),

@@ -105,12 +105,14 @@ def first_held(scene: Scene, ordered: list[Grasp], distance: float) -> Grasp | N
         later: list[Grasp] = []  # near a batch-mate: asked in a later batch if still apart
         unchecked = 0
         refused = {grasp_key(g) for g in scene.unheld}
-        for g in rest:
+        by_refused = (near_grasps(scene.unheld, np.array([g.c1 for g in rest]),
+                                  np.array([g.c2 for g in rest]), distance)  # once per batch
+                      if scene.unheld else np.zeros(len(rest), dtype=bool))
+        for g, near_refused in zip(rest, by_refused, strict=True):
             if (len(batch) >= min(HELD_SEARCH_BATCH, HELD_SEARCH_ASKS - asks)
                     or unchecked >= HELD_SEARCH_CHECKS - checks):
                 later.append(g)
-            elif (g.collision_free is False or grasp_key(g) in refused
-                  or near_any(g, scene.unheld, distance)):
+            elif g.collision_free is False or grasp_key(g) in refused or near_refused:
                 continue
             elif near_any(g, batch, distance):
                 later.append(g)
