@@ -79,11 +79,13 @@ def box_quads(box: Any) -> np.ndarray:
     return np.array(out)
 
 
-def fingertip_grid(design: Any, centre: np.ndarray, normal: np.ndarray, pointing: np.ndarray,
+def fingertip_grid(design: Any, centre: np.ndarray, other: np.ndarray, pointing: np.ndarray,
                    resolution: int = PICTURE_TIP_GRID) -> np.ndarray:
-    """A fingertip's surface at its contact, in world coordinates: (r, r, 3) float."""
+    """A fingertip's surface at its contact ``centre``, facing the other finger's contact
+    ``other`` (its frame is its finger's, :func:`tipforge.frames.finger_frames`), in world
+    coordinates: (r, r, 3) float."""
     local = bezier.discretise(design.control, (resolution, resolution))
-    frame = contact_frame(normal, pointing)
+    frame = contact_frame(np.asarray(centre) - np.asarray(other), pointing)
     return from_frame(local, centre, frame).reshape(resolution, resolution, 3)
 
 
@@ -98,7 +100,7 @@ def pair_layers(row: Any, designs: dict[str, Any], gripper: GripperSpec | None,
     rigid bodies (translucent), both fingertips at their contacts, the searched contacts per
     level and the two contacts."""
     c1, c2 = np.asarray(row.c1), np.asarray(row.c2)
-    n1, n2, t = np.asarray(row.n1), np.asarray(row.n2), np.asarray(row.pointing)
+    t = np.asarray(row.pointing)
     on1, on2 = _on_c1(row)
     layers = []
     if gripper is not None:
@@ -110,8 +112,8 @@ def pair_layers(row: Any, designs: dict[str, Any], gripper: GripperSpec | None,
                             opacity=0.35, label=f"gripper {gripper.name}", closed=True,
                             overlay=True))
     first, second = ("tip_b", "tip_a") if row.swapped else ("tip_a", "tip_b")
-    for name, c, n, colour in ((on1, c1, n1, COLOURS[first]), (on2, c2, n2, COLOURS[second])):
-        grid = fingertip_grid(designs[name], c, n, t) * 1e3
+    for name, c, o, colour in ((on1, c1, c2, COLOURS[first]), (on2, c2, c1, COLOURS[second])):
+        grid = fingertip_grid(designs[name], c, o, t) * 1e3
         layers.append(Layer(colour, faces=grid_quads(grid), label=f"fingertip {name}",
                             overlay=True))
     if searched is not None and len(searched):
@@ -185,8 +187,8 @@ def viewer_figure(mesh: Any, obj: str, rows: pd.DataFrame, designs: dict[str, An
         on1, on2 = _on_c1(r)
         shown = j == 0
         first, second = ("tip_b", "tip_a") if r.swapped else ("tip_a", "tip_b")
-        for name, c, n, role in ((on1, r.c1, r.n1, first), (on2, r.c2, r.n2, second)):
-            grid = np.round(fingertip_grid(designs[name], np.asarray(c), np.asarray(n),
+        for name, c, o, role in ((on1, r.c1, r.c2, first), (on2, r.c2, r.c1, second)):
+            grid = np.round(fingertip_grid(designs[name], np.asarray(c), np.asarray(o),
                                            np.asarray(r.pointing), 7) * 1e3, 1)
             colour = COLOURS[role]
             fig.add_trace(go.Surface(x=grid[:, :, 0].tolist(), y=grid[:, :, 1].tolist(),

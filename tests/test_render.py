@@ -15,7 +15,7 @@ from reports.render import Layer, framing, grid_quads, picture, view_basis
 from tipforge import bezier
 from tipforge.contact import TipShape
 from tipforge.fingertip import flat
-from tipforge.frames import contact_frame
+from tipforge.frames import contact_frame, finger_frames
 
 
 def _paths(svg: str) -> list[tuple[str, str]]:
@@ -76,15 +76,17 @@ def test_grid_quads_cover_the_grid():
     assert np.allclose(area, 1.0)
 
 
-def test_fingertip_is_placed_in_its_contact_frame():
+def test_fingertip_is_placed_in_its_finger_frame():
     tip = TipShape()
     d = flat(tip)
     d.control[:, :, 2] = 0.002  # a flat pad raised 2 mm in its frame
     c, n, t = np.array([0.1, 0.0, 0.05]), np.array([0.0, 1.0, 0.0]), np.array([0, 0, 1.0])
-    g = grasps.fingertip_grid(d, c, n, t, resolution=5)
+    other = c - 0.03 * n  # the other finger's contact, across the object along -n
+    g = grasps.fingertip_grid(d, c, other, t, resolution=5)
     r = contact_frame(n, t)
+    assert np.allclose(r, finger_frames(c, other, t)[0])
     local = (g.reshape(-1, 3) - c) @ r
-    assert np.allclose(local[:, 2], 0.002)  # heights along Z^F = -n
+    assert np.allclose(local[:, 2], 0.002)  # heights along Z^F, towards the other finger
     assert np.allclose(local[:, :2].min(axis=0), [-tip.width / 2, -tip.length / 2])
     assert np.allclose(g.reshape(-1, 3)[:, 1], c[1] - 0.002)  # into the object, away from n
     assert np.allclose(bezier.evaluate(d.control, np.array([0.5]), np.array([0.5]))[0, :2], 0)

@@ -2,11 +2,13 @@
 (:mod:`tipforge.candidates`): each contact pair for each pointing direction ``t``, at once.
 
 The areas of all candidates are extracted at once and never materialised one by one: every
-contact's neighbourhood is expressed once in a base frame of its normal, and the frames of the
+contact's neighbourhood is expressed once in a base frame of its pad's ``Z^F`` (the closing axis
+of its grasp, :func:`tipforge.frames.finger_frames`), and the frames of the
 ``t`` sweep are rotations about ``Z^F`` of that base frame (``Y^F`` is the pointing made
 orthogonal to ``Z^F``, so two frames of one contact differ by a turn about ``Z^F``). A point's
 ``z`` is then the same for every ``t``, and ``(x, y)`` turn by a 2 × 2 rotation. The areas are
-the same point sets as :func:`tipforge.contact.extract_area` gives (their coordinates agree to
+the same point sets as :func:`tipforge.contact.extract_area` gives in the fingers' frames
+(their coordinates agree to
 rounding, ~1e-18 m), in the cloud's order.
 """
 
@@ -22,12 +24,15 @@ from tipforge.candidates import ContactPairs
 from tipforge.checks import FloatArray
 from tipforge.contact import TipShape
 from tipforge.defaults import PARALLEL_TOL
+from tipforge.frames import closing_directions
 from tipforge.sampling import PointCloud
 
 
 def base_frames(normals: FloatArray) -> FloatArray:
     """(m, 3, 3) right-handed frames with ``Z = -normal``: the base of each contact's ``t``
-    sweep (any completion of ``Z`` serves: the sweep's frames are turns of it about ``Z``)."""
+    sweep (any completion of ``Z`` serves: the sweep's frames are turns of it about ``Z``).
+    ``normals`` (m, 3): the directions ``Z^F`` opposes (a grasp's: its closing axis, each
+    contact's pointing away from the other, :func:`tipforge.frames.closing_directions`)."""
     z = -normals / np.linalg.norm(normals, axis=1, keepdims=True)
     helper = np.where((np.abs(z[:, 0]) < 0.9)[:, None], [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     y = helper - np.sum(helper * z, axis=1)[:, None] * z
@@ -62,9 +67,10 @@ class SweepFrames:
 
 
 def sweep_frames(normals: FloatArray, pointings: FloatArray) -> SweepFrames:
-    """Frames of ``m`` contacts for ``T`` pointings each: normals (m, 3), pointings (m, T, 3).
-    ``Y^F`` is the pointing made orthogonal to ``Z^F = -n`` (:func:`tipforge.frames.contact_frame`);
-    a pointing within ``PARALLEL_TOL`` of the normal has no frame (``valid`` False)."""
+    """Frames of ``m`` contacts for ``T`` pointings each: normals (m, 3) (the directions
+    ``Z^F`` opposes, :func:`base_frames`), pointings (m, T, 3). ``Y^F`` is the pointing made
+    orthogonal to ``Z^F = -n`` (:func:`tipforge.frames.contact_frame`); a pointing within
+    ``PARALLEL_TOL`` of ``n`` has no frame (``valid`` False)."""
     base = base_frames(normals)
     z = base[:, :, 2]
     t = pointings
@@ -270,8 +276,9 @@ def extract_areas(cloud: PointCloud, tree: cKDTree, pairs: ContactPairs, pointin
         offers its tables (a :class:`ScreenTables`), else in the numpy loop
         (:func:`_swept_numpy`, the reference, equal to rounding)
     """
-    normals, centres = _interleaved(pairs.n1, pairs.n2), _interleaved(pairs.c1, pairs.c2)
-    frames = sweep_frames(normals, np.repeat(pointings, 2, axis=0))
+    # each pad faces along the closing axis (tipforge.frames.finger_frames), not the surface
+    centres = _interleaved(pairs.c1, pairs.c2)
+    frames = sweep_frames(closing_directions(pairs.c1, pairs.c2), np.repeat(pointings, 2, axis=0))
     half = tip.half_extents
     base, sizes = _neighbourhoods(cloud, tree, centres, frames, half, facing)
     owner = np.repeat(np.arange(len(sizes)), sizes)

@@ -1,8 +1,12 @@
-"""Contact frames (DESIGN.md conventions) and rigid transforms.
+"""Contact frames (docs/design.md conventions) and rigid transforms.
 
 A contact frame is a rotation ``R`` whose columns are ``X^F, Y^F, Z^F``:
 
-- ``Z^F`` points from the fingertip into the object: minus the object's outward normal;
+- ``Z^F`` is the fingertip's normal, pointing from the fingertip into the object. On a parallel
+  gripper it is the finger's closing direction (:func:`finger_frames`: from this contact
+  towards the other; the two pads face each other and never turn to meet the surface); for an
+  example contact of a training grasp it is minus the contact's outward normal, which is the
+  closing axis of an antipodal grasp;
 - ``Y^F`` is the finger pointing direction ``t`` made orthogonal to ``Z^F``;
 - ``X^F = Y^F × Z^F`` (so ``det R = +1``, right-handed).
 
@@ -20,12 +24,14 @@ from tipforge.errors import GeometryError
 
 
 def contact_frame(normal: ArrayLike, pointing: ArrayLike) -> FloatArray:
-    """Contact frame of a contact with outward surface ``normal`` and pointing direction.
+    """Contact frame whose ``Z^F`` is minus ``normal``, with pointing direction ``t``.
 
     Parameters
     ----------
     normal : (3,) float
-        The object's outward surface normal at the contact (any non-zero length).
+        The direction out of the object that the pad faces against (any non-zero length): an
+        example contact's outward surface normal, or a finger's closing axis reversed
+        (:func:`finger_frames`).
     pointing : (3,) float
         The finger pointing direction ``t``; must not be parallel to ``normal``.
 
@@ -38,6 +44,49 @@ def contact_frame(normal: ArrayLike, pointing: ArrayLike) -> FloatArray:
     t = check_vector(pointing, "pointing")
     frames = contact_frames(n[None, :], t[None, :])
     return frames[0]
+
+
+def finger_frames(c1: ArrayLike, c2: ArrayLike, pointing: ArrayLike
+                  ) -> tuple[FloatArray, FloatArray]:
+    """The two fingertips' frames of a parallel-gripper grasp on contacts ``c1``, ``c2``.
+
+    Both fingers close along one axis and each pad is fixed to its finger (the paper's eq. 1:
+    ``Z^F`` is the fingertip's normal): ``Z^F`` of the finger on ``c1`` is the closing axis
+    from ``c1`` towards ``c2``, the other finger's its opposite; ``Y^F`` is the shared pointing
+    made orthogonal to it. The object's surface normals at the contacts play no part: where
+    they differ from the axis, the object turns or shifts between the pads, the pads do not.
+
+    Parameters
+    ----------
+    c1, c2 : (3,) float
+        The contacts (distinct).
+    pointing : (3,) float
+        The shared pointing direction ``t``; must not be parallel to ``c1 - c2``.
+
+    Returns
+    -------
+    R1, R2 : (3, 3) float
+        Columns ``X^F, Y^F, Z^F`` of each finger; ``Z^F`` of R2 is minus that of R1, and so is
+        its ``X^F``.
+    """
+    a = check_vector(c1, "c1", nonzero=False)
+    b = check_vector(c2, "c2", nonzero=False)
+    if not np.linalg.norm(a - b) > 0:
+        raise GeometryError(f"Expected two distinct contacts, got {a.tolist()} twice")
+    frames = contact_frames(np.stack([a - b, b - a]), np.stack([pointing, pointing]))
+    return frames[0], frames[1]
+
+
+def closing_directions(c1: ArrayLike, c2: ArrayLike) -> FloatArray:
+    """(2p, 3) float: for p grasps' contacts ``c1``, ``c2`` (p, 3) each, the directions whose
+    :func:`contact_frames` are the fingers' frames (:func:`finger_frames`), interleaved: row
+    ``2i`` is ``c1[i] - c2[i]`` (out of the object at ``c1``, away from the other finger), row
+    ``2i + 1`` its opposite."""
+    a = np.asarray(c1, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(c2, dtype=np.float64).reshape(-1, 3)
+    out = np.empty((2 * len(a), 3))
+    out[0::2], out[1::2] = a - b, b - a
+    return out
 
 
 def contact_frames(normals: ArrayLike, pointings: ArrayLike) -> FloatArray:

@@ -177,14 +177,15 @@ def score_reference(m: Matching, level: Level, penalty: FloatArray, free: FreeTe
         for q in range(t):
             counts["evaluated"] += 1
             pointing = level.pointing[i, q]
+            axis = pairs.c1[i] - pairs.c2[i]  # each pad faces along the closing axis
             try:
-                a1 = extract_area(pts, nrm, pairs.c1[i], pairs.n1[i], pointing, m.tip,
+                a1 = extract_area(pts, nrm, pairs.c1[i], axis, pointing, m.tip,
                                   min_points=m.min_points)
-                a2 = extract_area(pts, nrm, pairs.c2[i], pairs.n2[i], pointing, m.tip,
+                a2 = extract_area(pts, nrm, pairs.c2[i], -axis, pointing, m.tip,
                                   min_points=m.min_points)
             except ContactAreaError:
                 continue
-            except GeometryError:  # pointing parallel to a contact normal
+            except GeometryError:  # pointing parallel to the closing axis
                 continue
             counts["scored"] += 1
             parts.append((difference(ta, a1), difference(tb, a2), difference(ta, a2),

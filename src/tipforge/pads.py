@@ -57,8 +57,9 @@ SLOPE_MAX = 5.0
 #: Least cosine between an element's column and the object's normal in the force law (80°):
 #: the 1 / (n·ẑ) of a contact seen nearly edge-on is capped there.
 COS_MIN = float(np.cos(np.radians(80.0)))
-#: How far below the raster's lowest height the corners off the object fall (5 mm, more than
-#: any pad's advance): an element over a hole or past an edge is out of contact.
+#: How far beyond the raster's deepest height (along ``Z^F``, away from the pad) the corners
+#: off the object fall (5 mm, more than any pad's advance): an element over a hole or past an
+#: edge is out of contact.
 EDGE_FALL = 0.005
 #: Least slope of a column's meeting equation in its Newton steps (a guard, reached only by an
 #: object turned far past the model's reach against its steepest slopes).
@@ -100,12 +101,13 @@ class Raster:
     def table(self) -> FloatArray:
         """(cells, 3, 4) per cell (i, j) the bilinear coefficients (a, b, c, d) of height and
         slopes, ``a + b fx + c fy + d fx fy``: NaN where every corner is off the object; where
-        only some are, those corners fall ``EDGE_FALL`` below the raster's lowest height with
-        no slope, so an element crossing the object's edge (a rim, a hole, a face's border)
-        loses its contact over one cell, not at once (a force that jumps has no equilibrium)."""
+        only some are, those corners fall ``EDGE_FALL`` beyond the raster's deepest height
+        (away from the pad: heights grow along ``Z^F``, into the object) with no slope, so an
+        element crossing the object's edge (a rim, a hole, a face's border) loses its contact
+        over one cell, not at once (a force that jumps has no equilibrium)."""
         f = np.stack([self.height, self.slope_x, self.slope_y], axis=-1)      # (nx, ny, 3)
         off = ~np.isfinite(self.height)
-        floor = (float(np.nanmin(self.height)) if (~off).any() else 0.0) - EDGE_FALL
+        floor = (float(np.nanmax(self.height)) if (~off).any() else 0.0) + EDGE_FALL
         filled = f.copy()
         filled[off] = (floor, 0.0, 0.0)
         f00, f10 = filled[:-1, :-1], filled[1:, :-1]

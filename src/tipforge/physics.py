@@ -1,8 +1,10 @@
 """An independent check of the pull test (tipforge.stability) in a physics engine, MuJoCo.
 
 The same grasp is simulated: the object free in space (no gravity, as in the model's pull), the
-two printed fingertips at their contacts, each finger on a slide along its own Z^F, both pushed
-by the grip force F, and coupled to advance by the same amount (the model's force-controlled
+two printed fingertips at their contacts, mounted square to the closing axis (each finger's
+frame, :func:`tipforge.frames.finger_frames`), each finger on a slide along that axis, starting
+just clear of the object (:func:`finger_starts`), both pushed by the grip force F, and coupled
+to advance by the same amount (the model's force-controlled
 symmetric parallel gripper) by a stiff joint equality: MuJoCo's equalities are soft
 constraints, and at its defaults (time constant 20 ms, impedance 0.9-0.95) the coupling gave way
 by about 14 mm per 20 N, so the object left along ±Z^F at about 2 N on every plan; at
@@ -50,7 +52,7 @@ from tipforge.checks import FloatArray
 from tipforge.equilibrium import SETTLE_REACH
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
-from tipforge.frames import contact_frame
+from tipforge.frames import finger_frames
 from tipforge.stability import DIRECTIONS, StabilityParams, as_grasp
 
 #: Where the fingers start, behind their contacts along Z^F (m): they close onto the object.
@@ -186,13 +188,51 @@ def _vec(v: Any) -> str:
     return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
 
 
+def finger_starts(mesh: trimesh.Trimesh, pads: tuple[FloatArray, FloatArray],
+                  frames: tuple[FloatArray, FloatArray], centres: tuple[FloatArray, FloatArray],
+                  radius: float) -> tuple[float, float]:
+    """How far behind its contact (along ``-Z^F``, m) each finger must start for none of its
+    spheres (``pads``: centres in each finger's frame, (n, 3)) to reach into the object: where
+    the surface under a pad is not square to the closing axis (a chord of a cylinder off its
+    axis, a tilted face), part of it lies behind the contact. Signed distances of the spheres'
+    centres (Embree's, :class:`tipforge.rays.RayScene`; inside by ray parity where the mesh is
+    watertight), the finger backed off by the worst overlap until none is left
+    (``START_ROUNDS``)."""
+    from tipforge.rays import RayScene
+
+    scene = RayScene(mesh)
+    closed = bool(mesh.is_watertight)
+    out = []
+    for q, f, c in zip(pads, frames, centres, strict=True):
+        back = 0.0
+        for _ in range(START_ROUNDS):
+            at = c + q @ f.T - back * f[:, 2]
+            dist = scene.distance(at)
+            if closed:
+                dist = np.where(scene.inside(at), -dist, dist)
+            worst = float(np.max(radius - dist))
+            if worst <= START_TOL:
+                break
+            back += worst
+        out.append(back)
+    return out[0], out[1]
+
+
+#: Rounds of :func:`finger_starts` (each backs a finger off by its worst overlap; a tilted
+#: face needs 2-3) and the overlap it leaves (10 µm, far below the pads' 0.15 mm sink).
+START_ROUNDS = 8
+START_TOL = 1e-5
+
+
 def scene_xml(obj: list[FloatArray], pads: tuple[FloatArray, FloatArray],
               frames: tuple[FloatArray, FloatArray], centres: tuple[FloatArray, FloatArray],
-              mu: float, params: PhysicsParams, backoff: float | None = None) -> str:
+              mu: float, params: PhysicsParams, backoff: float | None = None,
+              starts: tuple[float, float] = (0.0, 0.0)) -> str:
     """The MJCF of the grasp: the object (free), two fingers of sphere elements (``pads``, their
-    centres in each contact frame) on slides along their Z^F, each starting ``backoff`` behind
-    its contact, their advances equal (a stiff equality); contacts only between fingers and
-    object."""
+    centres in each finger's frame) on slides along the closing axis (each finger's Z^F), each
+    starting ``starts`` plus ``backoff`` behind its contact (``starts``: where it just clears
+    the object, :func:`finger_starts`), their advances equal (a stiff equality); contacts only
+    between fingers and object."""
     p = params
     backoff = BACKOFF if backoff is None else backoff
     contact = (f'condim="3" friction="{mu:g} 0 0" solref="{_vec(p.solref)}" '
@@ -203,13 +243,13 @@ def scene_xml(obj: list[FloatArray], pads: tuple[FloatArray, FloatArray],
     geoms_o = "".join(f'<geom type="mesh" mesh="o{k}" density="{p.density:g}" contype="2" '
                       f'conaffinity="1" {contact}/>' for k in range(len(obj)))
     fingers = []
-    for name, spheres, frame, c in (("f1", pads[0], frames[0], centres[0]),
-                                    ("f2", pads[1], frames[1], centres[1])):
+    for name, spheres, frame, c, start in (("f1", pads[0], frames[0], centres[0], starts[0]),
+                                           ("f2", pads[1], frames[1], centres[1], starts[1])):
         each = p.finger_mass / len(spheres)
         geoms = "".join(f'<geom type="sphere" size="{p.sphere_radius:g}" pos="{_vec(q)}" '
                         f'mass="{each:.6g}" contype="1" conaffinity="2" {contact}/>'
                         for q in spheres)
-        fingers.append(f'<body name="{name}" pos="{_vec(c - backoff * frame[:, 2])}" '
+        fingers.append(f'<body name="{name}" pos="{_vec(c - (start + backoff) * frame[:, 2])}" '
                        f'quat="{_vec(_quat(frame))}">'
                        f'<joint name="{name}" type="slide" axis="0 0 1" damping="2"/>'
                        f"{geoms}</body>")
@@ -231,10 +271,12 @@ def _model(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design, mu: 
 
     g = as_grasp(grasp)
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
-    frames = (contact_frame(g.n1, g.pointing), contact_frame(g.n2, g.pointing))
+    frames = finger_frames(g.c1, g.c2, g.pointing)
     obj = parts if parts is not None else object_parts(mesh, params.coacd_threshold)
-    spheres = tuple(pad_spheres(t, params.elements, params.sphere_radius) for t in (on1, on2))
-    xml = scene_xml(obj, (spheres[0], spheres[1]), frames, (g.c1, g.c2), mu, params)
+    spheres = (pad_spheres(on1, params.elements, params.sphere_radius),
+               pad_spheres(on2, params.elements, params.sphere_radius))
+    starts = finger_starts(mesh, spheres, frames, (g.c1, g.c2), params.sphere_radius)
+    xml = scene_xml(obj, spheres, frames, (g.c1, g.c2), mu, params, starts=starts)
     try:
         return mujoco.MjModel.from_xml_string(xml), frames[0]
     except ValueError as exc:  # MuJoCo's compiler: e.g. a degenerate convex part

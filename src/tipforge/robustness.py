@@ -225,8 +225,8 @@ def _perturbed(g: GraspSpec, samples: list[tuple[FloatArray, FloatArray, float]]
 
 def _paper_axes(g: GraspSpec) -> FloatArray:
     """(2, 3) X^F and Z^F of the first finger: the paper's pulls, for the rasters' size."""
-    from tipforge.frames import contact_frame
+    from tipforge.frames import finger_frames
 
-    f = contact_frame(g.n1, g.pointing)
+    f = finger_frames(g.c1, g.c2, g.pointing)[0]
     return np.stack([f[:, 0], f[:, 2]])
 

@@ -69,7 +69,7 @@ from tipforge.equilibrium import (
 )
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
-from tipforge.frames import contact_frame
+from tipforge.frames import finger_frames
 from tipforge.pads import Grip, Pad, PadError, object_raster
 from tipforge.printing import BaseSpec
 from tipforge.sampling import PointCloud, centre_of_mass, check_mesh, sample_surface
@@ -217,8 +217,8 @@ def hold(mesh_or_cloud: trimesh.Trimesh | PointCloud, g: GraspSpec, tip_a: Desig
             com, dtype=np.float64)
     on1, on2 = (tip_b, tip_a) if g.swapped else (tip_a, tip_b)
     pads = []
-    for tip, c, n in ((on1, g.c1, g.n1), (on2, g.c2, g.n2)):
-        frame = contact_frame(n, g.pointing)
+    for tip, c, frame in zip((on1, on2), (g.c1, g.c2), finger_frames(g.c1, g.c2, g.pointing),
+                             strict=True):
         arm = float(np.linalg.norm(c - centre)) + float(np.hypot(tip.tip.width,
                                                                  tip.tip.length)) / 2
         dirs = np.eye(3) if directions is None else directions

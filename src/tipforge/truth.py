@@ -100,11 +100,11 @@ def judge(truth: trimesh.Trimesh, grasp: Grasp, tip_a: Design, tip_b: Design,
     n1, n2 = contact_normals(tree, cloud, np.array([c1, c2]), np.array([f1, f2]),
                              params.normal_radius, bool(truth.is_winding_consistent))
     areas: list[ContactArea | None] = []
-    for centre, normal in ((c1, n1), (c2, n2)):
+    for centre, away in ((c1, c1 - c2), (c2, c2 - c1)):  # each pad faces along the axis
         try:
-            areas.append(extract_area(cloud.points, cloud.normals, centre, normal,
+            areas.append(extract_area(cloud.points, cloud.normals, centre, away,
                                       grasp.pointing, grasp.tip, min_points=params.min_points))
-        except (ContactAreaError, GeometryError):  # too few points, or pointing along normal
+        except (ContactAreaError, GeometryError):  # too few points, or pointing along the axis
             areas.append(None)
     tips = [bezier.discretise(t.control, params.resolution) for t in (tip_a, tip_b)]
     on_a, on_b = (areas[1], areas[0]) if grasp.swapped else (areas[0], areas[1])
