@@ -190,3 +190,51 @@ def test_a_run_with_the_physics_option_checks_its_plans(prefect_api, tmp_path):
     assert "designed beats flat, both models agree" in result.output
     html = (run / "report.html").read_text()
     assert "Physics check" in html and "Break force per paper direction" in html
+
+
+@pytest.mark.parametrize("angle", [0.0, 25.0])
+def test_parallel_flat_pads_on_a_cylinders_chord_hold_the_flat_closed_forms_in_both_models(angle):
+    """Fingers sliding along the closing axis, pads square to it: on a chord 0-25° off the
+    cylinder's axis the plates meet it where its normal is the axis (no wedge): 2 μ F across
+    the chord and 2 F along it (the model's side: tests/test_stability.py, 0-25°)."""
+    from tests.test_stability import CYLINDER, chord
+
+    params = StabilityParams()
+    sim = physics.simulate_pull(CYLINDER, chord(angle), FLAT, FLAT, params,
+                                directions=("+X", "-Y", "+Z"))
+    assert sim.equilibrium and sim.drift < 1e-4
+    for d in ("+X", "-Y"):
+        assert sim.force[d] == pytest.approx(2 * params.mu * params.grip_force, rel=0.10)
+    assert sim.force["+Z"] == pytest.approx(2 * params.grip_force, rel=0.05)
+
+
+@pytest.mark.parametrize("tilt", [4.0, 8.0])
+def test_a_box_on_a_tilted_line_turns_flush_and_holds_the_flat_closed_forms_in_mujoco(tilt):
+    """The tilted box of tests/test_stability.py (μ = 0.1): MuJoCo turns it flush with the
+    parallel pads and it holds 2 μ F along the faces and 2 F along the closing axis."""
+    from tests.test_stability import TILT_MU, tilted_box_grasp
+
+    params = StabilityParams(mu=TILT_MU)
+    sim = physics.simulate_pull(BOX, tilted_box_grasp(tilt), FLAT, FLAT, params,
+                                directions=("+X", "+Y", "+Z"))
+    assert sim.equilibrium
+    for d in ("+X", "+Y"):
+        assert sim.force[d] == pytest.approx(2 * params.mu * params.grip_force, rel=0.10)
+    assert sim.force["+Z"] == pytest.approx(2 * params.grip_force, rel=0.05)
+
+
+def test_a_groove_on_a_chord_that_misses_the_cylinders_axis_centres_it_in_mujoco():
+    """The groove pads on a chord 2 mm off the cylinder's axis (tests/test_stability.py):
+    the cylinder shifts into the groove and holds 2 μ F / sin φ along its axis within 10 %."""
+    from tests.test_stability import trough_tangent_slope
+
+    radius, miss = 0.010, 0.002
+    cyl = trimesh.creation.cylinder(radius=radius, height=0.12, sections=192)
+    x = np.sqrt(radius**2 - miss**2)
+    off = grasp_from_arrays([x, miss, 0], [-x, miss, 0], [x, miss, 0], [-x, miss, 0], [0, 0, 1])
+    tip = groove(1.0)
+    params = StabilityParams()
+    closed = 2 * params.mu * params.grip_force * np.sqrt(1 + trough_tangent_slope(tip, radius)**2)
+    sim = physics.simulate_pull(cyl, off, tip, tip, params, directions=("+Y",))
+    assert sim.equilibrium
+    assert sim.force["+Y"] == pytest.approx(closed, rel=0.10)

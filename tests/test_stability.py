@@ -146,8 +146,9 @@ def test_bad_input():
 
 def wedge(half_angle_deg: float) -> tuple[trimesh.Trimesh, object]:
     """A prism whose two side faces lean by ``half_angle`` from the closing line's normal plane
-    (wider at +z), and the grasp across it: flat pads pushing on those faces squeeze the object
-    towards +z with 2 F sin θ, which friction holds only while tan θ ≤ μ."""
+    (wider at +z), and the grasp across it: parallel flat pads, each pressing with an axial load
+    F, meet those faces with a reaction along their normals of F / cos θ, which squeezes the
+    object towards +z with 2 F tan θ; friction holds it only while tan θ ≤ μ."""
     t = np.tan(np.radians(half_angle_deg))
     w0, h, ly = 0.02, 0.03, 0.03
     pts = [[s * (w0 + z * t), y, z] for s in (-1, 1) for y in (-ly, ly) for z in (-h / 2, h / 2)]
@@ -164,7 +165,7 @@ def test_a_wedge_is_held_only_inside_the_friction_cone(angle, holds):
     mesh, grasp = wedge(angle)
     params = StabilityParams(mu=0.5)  # atan 0.5 = 26.6°
     r = pull_test(mesh, grasp, FLAT, FLAT, params)
-    assert r.squeeze == pytest.approx(2 * params.grip_force * np.sin(np.radians(angle)),
+    assert r.squeeze == pytest.approx(2 * params.grip_force * np.tan(np.radians(angle)),
                                       rel=0.05, abs=0.05)
     assert r.equilibrium is holds
     if holds:
@@ -313,3 +314,91 @@ def test_mcnemar_against_its_closed_form():
     c = np.array([True, False] * 5)  # 5 vs 5 discordant
     assert mcnemar(c, ~c).verdict == "no significant difference"
     assert mcnemar(c, ~c).p_value == pytest.approx(1.0)
+
+
+# --- the pads face each other: each finger's frame is its closing axis --------------------------
+
+CYLINDER = trimesh.creation.cylinder(radius=0.0095, height=0.12, sections=128)
+
+
+def chord(angle_deg: float, radius: float = 0.0095) -> object:
+    """The grasp on a chord of the cylinder's cross-section whose contacts' normals lie
+    ``angle`` off the chord (the chord misses the axis by ``r sin θ``), fingers along the axis."""
+    a = np.radians(angle_deg)
+    c1 = np.array([radius * np.cos(a), radius * np.sin(a), 0.0])
+    c2 = np.array([-radius * np.cos(a), radius * np.sin(a), 0.0])
+    return grasp_from_arrays(c1, c2, c1 / radius, c2 / radius, [0, 0, 1])
+
+
+@pytest.mark.parametrize("angle", [0.0, 10.0, 20.0, 25.0])
+def test_parallel_flat_pads_meet_a_cylinder_where_its_normal_is_the_closing_axis(angle):
+    """Two parallel flat plates closing on a cylinder touch it where its normals lie along the
+    closing axis, whatever chord was planned: no squeeze (a wedge only where the pads turned to
+    the surface), 2 μ F across and along the axis, 2 F along the closing axis."""
+    p = StabilityParams()
+    r = pull_test(CYLINDER, chord(angle), FLAT, FLAT, p)
+    assert r.equilibrium
+    assert r.squeeze < 0.05 * p.grip_force
+    for d in ("+X", "-X", "+Y", "-Y"):
+        assert r.force[d] == pytest.approx(2 * p.mu * p.grip_force, rel=0.05)
+    for d in ("+Z", "-Z"):
+        assert r.force[d] == pytest.approx(2 * p.grip_force, rel=0.02)
+
+
+def tilted_box_grasp(tilt_deg: float, half: float = 0.025) -> object:
+    """A grasp across the box's faces x = ±half on a line tilted ``tilt`` from their normal
+    (in the x-z plane; the fingers point along y)."""
+    t = np.radians(tilt_deg)
+    c1 = np.array([half, 0.0, -half * np.tan(t)])
+    c2 = np.array([-half, 0.0, half * np.tan(t)])
+    return grasp_from_arrays(c1, c2, [1, 0, 0], [-1, 0, 0], [0, 1, 0])
+
+
+#: The tilted box's friction: low enough (μ = 0.1) that the couple of the pads' edge forces
+#: turns the box flush with them (at μ = 0.5 friction holds it tilted on the pads' edges, an
+#: equilibrium with no closed form).
+TILT_MU = 0.1
+
+
+@pytest.mark.parametrize("tilt", [4.0, 8.0])
+def test_a_box_grasped_on_a_tilted_line_turns_flush_with_parallel_pads(tilt):
+    """Across two parallel faces on a line tilted inside the friction cone, the pads square to
+    the line touch the faces by an edge each; the couple of those forces turns the box towards
+    flush with the pads (the soft layer takes the last fraction of a degree), where it holds
+    the flat closed forms: 2 μ F along the faces, 2 F along the closing axis (MuJoCo the same,
+    tests/test_physics.py). The friction that slipped while the box turned keeps only the
+    stretch it can carry (:func:`tipforge.equilibrium.relax_friction`); with the anchors where
+    the pads first closed the pull along the axis broke at 3.5 N."""
+    p = StabilityParams(mu=TILT_MU)
+    r = pull_test(BOX, tilted_box_grasp(tilt), FLAT, FLAT, p)
+    assert r.equilibrium
+    assert 0.8 * np.radians(tilt) < r.turned < 1.0 * np.radians(tilt)
+    for d in ("+X", "-X", "+Y", "-Y"):
+        assert r.force[d] == pytest.approx(2 * p.mu * p.grip_force, rel=0.05)
+    for d in ("+Z", "-Z"):
+        assert r.force[d] == pytest.approx(2 * p.grip_force, rel=0.05)
+
+
+def test_a_groove_on_a_chord_that_misses_the_cylinders_axis_centres_it():
+    """Groove pads square to a chord 2 mm off the cylinder's axis: the cylinder shifts across
+    into the groove (its flanks push it there) and holds along its axis more than flat pads
+    do, short of the centred grasp's 2 μ F / sin φ by what the model's path-independent
+    friction keeps of the shift: the elements that slid while the cylinder centred itself are
+    at their cap across the groove, and a pull along it turns their stick towards it over
+    about a cap's stretch (~1.4 mm on this layer) instead of at once (measured 0.82 of the
+    closed form; MuJoCo, whose friction has no such memory, meets it within 10 %,
+    tests/test_physics.py)."""
+    radius, miss = 0.010, 0.002
+    cyl = trimesh.creation.cylinder(radius=radius, height=0.12, sections=192)
+    x = np.sqrt(radius**2 - miss**2)
+    off = grasp_from_arrays([x, miss, 0], [-x, miss, 0], [x, miss, 0], [-x, miss, 0], [0, 0, 1])
+    tip = groove(1.0)
+    params = StabilityParams()
+    closed = 2 * params.mu * params.grip_force * np.sqrt(1 + trough_tangent_slope(tip, radius)**2)
+    r = pull_test(cyl, off, tip, tip, params)
+    assert r.equilibrium
+    assert r.settled == pytest.approx(miss, abs=0.5e-3)
+    flat_pull = pull_test(cyl, off, FLAT, FLAT, params)
+    for d in ("+Y", "-Y"):
+        assert 0.75 * closed < r.force[d] < 1.10 * closed
+        assert r.force[d] > 1.15 * flat_pull.force[d]

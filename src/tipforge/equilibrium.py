@@ -12,6 +12,7 @@ run (:class:`Holds` stacks their grasps for the compiled wrench, :mod:`tipforge.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 from dataclasses import dataclass
 
 import numpy as np
@@ -385,6 +386,58 @@ def settle(hs: Holds) -> list[Settling]:
                                              squeeze=float(squeeze[g]), equilibrium=False,
                                              turned=turn(hs, best[g][1]))
             for g, f in enumerate(found)]
+
+
+def relax_friction(hs: Holds, rests: list[Settling]) -> Holds:
+    """The grasps with their friction's memory of the way to rest: an element whose stick
+    stretched past what its friction carries at the rest pose (``|stick| > μ N``) slipped on
+    the way there, so its anchor follows the object until the stretch is ``μ N / k_t`` (the
+    return mapping of elastic-plastic friction, done once, at rest). The rest's forces, and so
+    its equilibrium, are unchanged (a slipping element already pulled with ``μ N``); the pulls
+    then start from what a pad that let the object settle under it holds, not from the
+    anchors where the pads first closed (an object that turned or shifted into its rest pose,
+    between parallel pads, kept its whole settling motion as stretch otherwise). Grasps
+    without a rest pose keep their anchors."""
+    anchors = hs.anchors.copy()
+    for g, (h, rest) in enumerate(zip(hs.holds, rests, strict=True)):
+        if not rest.equilibrium:
+            continue
+        grip, x = h.grip, rest.x[None]
+        rot = rotation_vectors(x[:, 3:] / h.length)
+        m = grip.meet(rot, x[:, :3], h.com)
+        r = _retraction(h, m)
+        _, normal_force, _ = grip.forces(m, r, h.mu)
+        stretch = np.sqrt(np.sum(m.slip * m.slip, axis=-1))                  # (1, 2, E)
+        cap = h.mu * normal_force / (grip.kt * grip.area)[None]
+        keep = np.where(stretch > cap, cap / np.maximum(stretch, 1e-300), 1.0)
+        f = grip.frames
+        q_rot = np.matmul(np.matmul(f.transpose(0, 2, 1)[None], rot[:, None]), f[None])
+        # the anchor A maps to Q A + t: moving the stretch back by (1 - keep) s moves A by
+        # (1 - keep) Q^T s
+        back = np.matmul(((1.0 - keep)[..., None] * m.slip), q_rot)[0]           # (2, E, 3)
+        anchors[g] = grip.anchors - back
+    out = object.__new__(Holds)
+    out.__dict__.update(hs.__dict__)
+    out.anchors = np.ascontiguousarray(anchors)
+    return out
+
+
+def _retraction(h: Hold, m: Any) -> FloatArray:
+    """(K,) the gripper's retraction at meetings ``m`` of poses (K,): the opening at which the
+    pads hold the grip force, friction's axial part included (as :func:`wrench_reference`)."""
+    grip, grip_force = h.grip, h.grip_force
+    k = m.delta.shape[0]
+    curve = Opening(m.delta.reshape(k, -1),
+                    np.broadcast_to(grip.k * grip.area, (2, grip.count)).reshape(-1),
+                    np.broadcast_to(grip.s, (2, grip.count)).reshape(-1))
+    r = curve.root(np.full(k, grip_force))
+    r = np.where(np.isfinite(r), r, 0.0)
+    for _ in range(2):
+        f, _, pressure = grip.forces(m, r, h.mu)
+        extra = np.sum(f[..., 2] - pressure, axis=(1, 2)) / 2
+        r2 = curve.root(grip_force - extra)
+        r = np.where(np.isfinite(r2), r2, r)
+    return r
 
 
 def turn(hs: Holds, x: FloatArray) -> float:

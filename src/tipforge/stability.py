@@ -65,6 +65,7 @@ from tipforge.equilibrium import (
     Holds,
     Settling,
     follow,
+    relax_friction,
     settle,
 )
 from tipforge.errors import TipforgeError
@@ -247,6 +248,7 @@ def break_forces(hs: Holds, directions: FloatArray, params: StabilityParams,
     its rest pose, the settlings, and the turn at each break (rad), (G, D) each; a grasp with
     no rest pose holds nothing. ``hold_at``: a pull that resists this load stops there."""
     rests = settle(hs)
+    hs = relax_friction(hs, rests)
     count, dirs = len(hs), directions.shape[1]
     forces, turns = np.zeros((count, dirs)), np.zeros((count, dirs))
     held = [g for g in range(count) if rests[g].equilibrium]
@@ -310,6 +312,7 @@ def twist_test(mesh: trimesh.Trimesh | PointCloud, grasp: Any, tip_a: Design, ti
     rest = settle(hs)[0]
     if not rest.equilibrium:
         return 0.0
+    hs = relax_friction(hs, [rest])
     axis = (g.c1 - g.c2) / np.linalg.norm(g.c1 - g.c2)
     path = follow(hs, np.zeros(1, dtype=np.int64), rest.x[None],
                   np.concatenate([np.zeros(3), axis])[None], angle * h.length, int(params.steps))
