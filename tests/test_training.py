@@ -89,3 +89,26 @@ def test_training_areas_on_a_scan_and_on_a_cloud_file_match_the_mesh(tmp_path):
     with pytest.raises(GeometryError, match=r"object 'scan', grasp 'across x', contact 0: .*"
                                             r"from the nearest observed point"):
         catalog_areas(load_catalog(tmp_path / "unseen.yaml"), TipShape(), 1e6, seed=0)
+
+
+def test_shipped_training_grasps_are_antipodal_so_each_pad_faces_its_closing_axis():
+    """A training contact's frame is minus its outward normal; on a parallel gripper a pad's
+    frame is its finger's, square to the closing axis (tipforge.frames.finger_frames). The two
+    agree because every shipped example grasp is antipodal: its two normals oppose, so the
+    pads square to that one axis face each other and the areas (and so the designs) are what
+    the gripper's pads meet."""
+    from tipforge.frames import contact_frame
+
+    areas = catalog_areas(load_catalog(shipped_catalog("training")), TipShape(), 1e6, seed=0)
+    by_grasp: dict[tuple[str, str], list] = {}
+    for a in areas:
+        by_grasp.setdefault((a.object, a.grasp), []).append(a)
+    assert len(by_grasp) == 6
+    for (obj, grasp), pair in by_grasp.items():
+        assert len(pair) == 2, (obj, grasp)
+        first, second = pair
+        assert np.allclose(first.normal, -second.normal, atol=1e-9), (obj, grasp)
+        f1 = contact_frame(first.normal, first.pointing)
+        f2 = contact_frame(second.normal, second.pointing)
+        assert np.allclose(f1[:, 2], -f2[:, 2], atol=1e-9)  # the pads face each other
+        assert np.allclose(first.area.frame, f1)

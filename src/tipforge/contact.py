@@ -99,7 +99,9 @@ def extract_area(
     center : (3,) float
         The contact point ``c``.
     normal : (3,) float
-        The object's outward normal at ``c``; ``Z^F = -normal``.
+        The direction out of the object that the pad faces against; ``Z^F = -normal``: an
+        example contact's outward normal, or for a finger of a grasp the closing axis away
+        from the other finger (:func:`tipforge.frames.finger_frames`).
     pointing : (3,) float
         The finger pointing direction ``t`` (not parallel to ``normal``).
     tip : TipShape

@@ -5,8 +5,8 @@ Frame of a grasp (the gripper's frame): origin at the midpoint of the contacts, 
 ``u = (c1 - c2)/|c1 - c2|`` (finger 1 on the ``+u`` side), approach axis ``a`` = the shared
 pointing direction ``t`` made orthogonal to ``u`` (the fingers point along ``+a``), lateral axis
 ``a × u``. Coordinates (lateral, approach, closing) = (x, y, s). The rigid parts are aligned
-with the gripper; the soft pads' contact frames follow the surface (Z^F = -n), which is the
-planner's model of a compliant pad seating on the object.
+with the gripper, and so are the pads: each pad's frame is its finger's, Z^F along the closing
+axis (:func:`tipforge.frames.finger_frames`).
 
 Bodies, per finger, from its contact outwards along the closing axis:
 

@@ -2,7 +2,7 @@
 
 A pad is the designed Bézier surface on a soft layer of thickness ``s`` over a rigid core,
 discretised into ``n × n`` elements of projected area ``A = w·l / n²`` (its Winkler columns run
-along the pad's ``Z^F``, the direction its finger closes in). Around its contact the object's
+along the pad's ``Z^F``, the closing axis its finger moves along, :func:`tipforge.frames.finger_frames`). Around its contact the object's
 sampled surface is expressed in the pad's frame and rasterised into a height field ``h(x, y)``
 with its slopes (each cell takes the tangent plane of the nearest sampled point that faces the
 pad, within ``raster_reach``; cells farther from every point are off the object).
@@ -29,8 +29,8 @@ that met it when the pads closed, capped by Coulomb's ``μ N`` (slip), ``N`` the
 force. Path-independent: the cap holds the peak of a monotone pull; what slipped is not
 remembered.
 
-The gripper is force-controlled and symmetric: both fingers retract by the same ``r`` along their
-own ``Z^F`` until the mean of their axial loads is the grip force; moving a pad along its own
+The gripper is force-controlled and symmetric: both fingers retract by the same ``r`` along the
+closing axis (each along its own ``Z^F``, the two opposite) until the mean of their axial loads is the grip force; moving a pad along its own
 columns changes every ``δ`` by ``-r`` and nothing else, so ``r`` is the root of a
 piecewise-linear equation, found exactly (plus one correction for friction's axial part).
 """

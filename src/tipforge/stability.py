@@ -7,8 +7,10 @@ dynamometer by a rerunnable model; the contact law (pads, pressure along the obj
 elastic-stick friction, the force-controlled symmetric gripper) is :mod:`tipforge.pads`, with
 every formula and default stated there and here.
 
-Closing. Each pad advances along its ``Z^F`` until its axial load equals the grip force ``F``,
-the object where the grasp was planned.
+Closing. Each pad is square to the closing axis (its finger's frame, ``Z^F`` from its contact
+towards the other, :func:`tipforge.frames.finger_frames`: the pads never turn to meet the
+surface) and advances along it until its axial load equals the grip force ``F``, the object
+where the grasp was planned.
 
 Settling. Closed onto a surface whose normals are not exactly opposite (a wedge, a curved pad's
 flank on one side), the pads' forces and torques do not balance: the object is pushed (the
@@ -20,6 +22,10 @@ mass), within ``SETTLE_REACH`` of where the pads closed and ``SETTLE_ANGLE`` of 
 still carrying at least half the grip force. A grasp with no rest pose there is *not in
 equilibrium*: the object slips out under no load at all, so it breaks at 0 N in every direction
 and is recorded as such (``equilibrium`` False).
+
+Friction at rest. The elements that slid while the object settled keep only the stick stretch
+their friction carries there (:func:`tipforge.equilibrium.relax_friction`), so a pull starts
+from what pads that let the object settle under them hold.
 
 Pull. From the rest pose a load through the centre of mass pulls along a unit direction ``e``;
 the object is free to translate and turn. The pull is followed by its displacement along ``e``
@@ -39,11 +45,14 @@ Closed forms that anchor the tests (tests/test_stability.py, and the same four i
 tests/test_physics.py): flat pads on a face hold ``2 μ F`` along the face and nothing with
 μ = 0; along the closing axis they hold ``2 F`` (the force-controlled symmetric gripper: the
 far pad unloads at ``F - P/2``); two V-groove pads on a cylinder pulled along its axis hold
-``2 μ F / sin φ`` (each flank at ``φ`` from the groove's bisecting plane); flat square pads of
+``2 μ F / sin φ`` (each flank at ``φ`` from the groove's bisecting plane); flat pads on any
+chord of a cylinder hold ``2 μ F`` across and ``2 F`` along it (they meet it where its normal is
+the closing axis: no wedge); flat square pads of
 side ``a`` under uniform pressure hold a torque about the grasp axis of ``2 μ F r̄``,
 ``r̄ = a (√2 + ln(1 + √2)) / 6 ≈ 0.383 a`` (the mean distance from a square's centre); a curved
 pad on a flat face holds the flat closed form (the pressure acts along the face's normal); a
-wedge of half-angle θ between flat pads is held exactly while ``tan θ ≤ μ``.
+wedge of half-angle θ between parallel flat pads is squeezed out with ``2 F tan θ`` and held
+exactly while ``tan θ ≤ μ``.
 """
 
 from __future__ import annotations
