@@ -12,7 +12,6 @@ run (:class:`Holds` stacks their grasps for the compiled wrench, :mod:`tipforge.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +19,15 @@ import numpy as np
 from tipforge.checks import FloatArray
 from tipforge.frames import rotation_vectors
 from tipforge.pad_kernel import wrench_kernel
-from tipforge.pads import CORE_STIFFNESS_FACTOR, COS_MIN, MEET_SLOPE_MIN, Grip, Opening, Pad
+from tipforge.pads import (
+    CORE_STIFFNESS_FACTOR,
+    COS_MIN,
+    MEET_SLOPE_MIN,
+    Grip,
+    Meeting,
+    Opening,
+    Pad,
+)
 
 #: Settling: how far the object may move from where the pads closed to find its rest pose
 #: (5 mm, a quarter of the pad; farther, it has left the contact the grasp was planned for) and
@@ -422,7 +429,7 @@ def relax_friction(hs: Holds, rests: list[Settling]) -> Holds:
     return out
 
 
-def _retraction(h: Hold, m: Any) -> FloatArray:
+def _retraction(h: Hold, m: Meeting) -> FloatArray:
     """(K,) the gripper's retraction at meetings ``m`` of poses (K,): the opening at which the
     pads hold the grip force, friction's axial part included (as :func:`wrench_reference`)."""
     grip, grip_force = h.grip, h.grip_force

@@ -2,10 +2,11 @@
 
 A pad is the designed Bézier surface on a soft layer of thickness ``s`` over a rigid core,
 discretised into ``n × n`` elements of projected area ``A = w·l / n²`` (its Winkler columns run
-along the pad's ``Z^F``, the closing axis its finger moves along, :func:`tipforge.frames.finger_frames`). Around its contact the object's
-sampled surface is expressed in the pad's frame and rasterised into a height field ``h(x, y)``
-with its slopes (each cell takes the tangent plane of the nearest sampled point that faces the
-pad, within ``raster_reach``; cells farther from every point are off the object).
+along the pad's ``Z^F``, the closing axis its finger moves along,
+:func:`tipforge.frames.finger_frames`). Around its contact the object's sampled surface is
+expressed in the pad's frame and rasterised into a height field ``h(x, y)`` with its slopes
+(each cell takes the tangent plane of the nearest sampled point that faces the pad, within
+``raster_reach``; cells farther from every point are off the object).
 
 The object is rigid and may move: a rotation ``R`` about its centre of mass ``m`` and a
 translation ``d`` (world). For each element, the column through it meets the moved surface at
@@ -30,9 +31,10 @@ force. Path-independent: the cap holds the peak of a monotone pull; what slipped
 remembered.
 
 The gripper is force-controlled and symmetric: both fingers retract by the same ``r`` along the
-closing axis (each along its own ``Z^F``, the two opposite) until the mean of their axial loads is the grip force; moving a pad along its own
-columns changes every ``δ`` by ``-r`` and nothing else, so ``r`` is the root of a
-piecewise-linear equation, found exactly (plus one correction for friction's axial part).
+closing axis (each along its own ``Z^F``, the two opposite) until the mean of their axial loads
+is the grip force; moving a pad along its own columns changes every ``δ`` by ``-r`` and nothing
+else, so ``r`` is the root of a piecewise-linear equation, found exactly (plus one correction
+for friction's axial part).
 """
 
 from __future__ import annotations
