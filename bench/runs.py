@@ -1,0 +1,184 @@
+"""Benchmark: two finished runs of the same catalogs side by side, on the figures a change to the
+grasp's physics moves (the pads' frame, the choice of grasp, the gripper's kind).
+
+``python bench/runs.py BEFORE AFTER [BEFORE2 AFTER2 ...]``: each pair of run directories is
+one set (the shipped benchmark, the 16 shared meshes; the realistic default, the paper's mode),
+printed as one table, before -> after:
+
+- plans with a grasp, and plans whose note says the stability model refused grasps at rest
+  (``not held at rest``: better grasps refused before one was held; ``no grasp the pads hold
+  at rest``: every grasp asked refused);
+- per pair: the median residual of the returned grasps (Fig 11), the median and mean least
+  break force over the paper's four directions (Fig 13, uncapped) and over all six;
+- designed versus flat on the same object, by the least paper-direction force capped at the
+  dynamometer's 30 N: wins, ties and losses with the tie band max(1 N, 10 % of the larger)
+  (docs/design.md), and the counts at 5 % and 20 % beside it;
+- the angle between each contact's surface normal and the closing axis (median, share over
+  10°): how far the surface is from square to the pads;
+- the training residual (Fig 7) and the novel/training ratio; the MuJoCo check's agreement
+  (Spearman per direction, the verdict agreed) where the run has one; seconds per plan.
+
+Final line: one JSON object with every figure.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+#: The paper's dynamometer limit (Fig 12): forces are compared capped there.
+CAP = 30.0
+#: The tie band of a verdict: max(1 N, 10 % of the larger) (docs/design.md); 5 % and 20 % are
+#: printed beside it to show how much the band decides.
+TIE_ABS, TIE_REL, TIE_REL_BESIDE = 1.0, 0.10, (0.05, 0.20)
+PAPER = ("+X", "-X", "+Z", "-Z")
+FLAT = "flat-flat"
+
+
+def tie(a: float, b: float, rel: float = TIE_REL) -> bool:
+    """Whether two capped forces are a tie: within max(1 N, ``rel`` of the larger)."""
+    return abs(a - b) <= max(TIE_ABS, rel * max(a, b))
+
+
+def verdicts(least: dict[tuple[str, str], float], rel: float) -> dict[str, dict[str, int]]:
+    """Per designed pair: on how many objects it holds more than flat, ties, holds less (capped
+    least paper-direction forces)."""
+    out: dict[str, dict[str, int]] = {}
+    for (obj, pair), f in least.items():
+        if pair == FLAT or (obj, FLAT) not in least:
+            continue
+        base = least[(obj, FLAT)]
+        row = out.setdefault(pair, {"wins": 0, "ties": 0, "losses": 0})
+        row["ties" if tie(f, base, rel) else "wins" if f > base else "losses"] += 1
+    return out
+
+
+def axis_angles(plans) -> np.ndarray:
+    """Degrees between each contact's outward normal and the closing axis (outwards at it)."""
+    out = []
+    for r in plans.itertuples():
+        c1, c2 = np.asarray(r.c1), np.asarray(r.c2)
+        u = (c1 - c2) / np.linalg.norm(c1 - c2)
+        for n, s in ((np.asarray(r.n1), 1.0), (np.asarray(r.n2), -1.0)):
+            cos = float(np.clip(s * u @ n / np.linalg.norm(n), -1.0, 1.0))
+            out.append(np.degrees(np.arccos(cos)))
+    return np.asarray(out)
+
+
+def figures(run_dir: Path) -> dict:
+    """The figures of one finished run."""
+    from reports.summary import physics_agreement
+    from tipforge.app.runview import RunView
+
+    view = RunView.load(run_dir)
+    plans = view.table("plans").to_pandas()
+    ok = plans[plans.feasible & (plans.status == "ok")]
+    stab = view.table("stability").to_pandas()
+    stab = stab[stab.object.isin(ok.object)]
+    per = {}
+    least_paper: dict[tuple[str, str], float] = {}
+    for (obj, pair), g in stab.groupby(["object", "pair"]):
+        f = dict(zip(g.direction, g.break_force, strict=True))
+        least_paper[(obj, pair)] = min(min(f[d] for d in PAPER), CAP)
+        per.setdefault(pair, {"paper": [], "all": []})
+        per[pair]["paper"].append(min(f[d] for d in PAPER))
+        per[pair]["all"].append(min(f.values()))
+    pairs = {}
+    for pair, g in ok.groupby("pair"):
+        forces = per.get(pair, {"paper": [np.nan], "all": [np.nan]})
+        pairs[pair] = {"planned": int(len(g)),
+                       "of": int((plans.pair == pair).sum()),
+                       "median_rms_mm": float(g.rms_mm.median()),
+                       "median_paper_n": float(np.median(forces["paper"])),
+                       "mean_paper_n": float(np.mean(forces["paper"])),
+                       "median_all_n": float(np.median(forces["all"]))}
+    notes = plans.message.fillna("")
+    res = view.table("design_residuals").to_pandas()
+    training = float(res[res.surface == "designed"].rms_mm.median())
+    designed = ok[ok.pair != FLAT]
+    novel = float(designed.rms_mm.median()) if len(designed) else float("nan")
+    angles = axis_angles(ok)
+    out = {"run": str(run_dir), "plans": int(len(plans)), "planned": int(len(ok)),
+           "refused_some_at_rest": int(notes.str.contains("not held at rest").sum()),
+           "refused_all_at_rest": int(notes.str.contains("no grasp the pads hold at rest").sum()),
+           "pairs": pairs,
+           "verdict": {f"{int(r * 100)}%": verdicts(least_paper, r)
+                       for r in (TIE_REL, *TIE_REL_BESIDE)},
+           "axis_angle_median_deg": float(np.median(angles)) if len(angles) else None,
+           "axis_angle_over_10_share": float(np.mean(angles > 10)) if len(angles) else None,
+           "training_rms_mm_median": training, "novel_rms_mm_median": novel,
+           "novel_over_training": novel / training,
+           "seconds_per_plan_median": float(plans.seconds.median())}
+    if view.has("physics_check") and view.table("physics_check").num_rows:
+        phys = physics_agreement(view)
+        out["physics"] = {"spearman": {d: v.get("spearman")
+                                       for d, v in phys["directions"].items()},
+                          "beats_flat_agree": phys["beats_flat_agree"]}
+    return out
+
+
+def _v(x, fmt=".3f") -> str:
+    return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, fmt)
+
+
+def print_pair(b: dict, a: dict) -> None:
+    print(f"\nbefore: {b['run']}\nafter:  {a['run']}")
+    print(f"plans with a grasp: {b['planned']}/{b['plans']} -> {a['planned']}/{a['plans']}")
+    print(f"plans refusing grasps at rest (some / all): {b['refused_some_at_rest']} / "
+          f"{b['refused_all_at_rest']} -> {a['refused_some_at_rest']} / "
+          f"{a['refused_all_at_rest']}")
+    print(f"{'pair':<10} {'planned':>9} {'median RMS mm':>16} {'median min4 N':>15} "
+          f"{'mean min4 N':>13} {'median min6 N':>15} {'vs flat W/T/L (10 %)':>22}")
+    for pair in b["pairs"]:
+        pb, pa = b["pairs"][pair], a["pairs"].get(pair)
+        if pa is None:
+            continue
+        vb, va = b["verdict"]["10%"].get(pair), a["verdict"]["10%"].get(pair)
+        wtl = "" if vb is None or va is None else (
+            f"{vb['wins']}/{vb['ties']}/{vb['losses']} -> {va['wins']}/{va['ties']}/"
+            f"{va['losses']}")
+        print(f"{pair:<10} {pb['planned']:>3} -> {pa['planned']:<3} "
+              f"{_v(pb['median_rms_mm']) + ' -> ' + _v(pa['median_rms_mm']):>16} "
+              f"{_v(pb['median_paper_n'], '.1f') + ' -> ' + _v(pa['median_paper_n'], '.1f'):>15} "
+              f"{_v(pb['mean_paper_n'], '.1f') + ' -> ' + _v(pa['mean_paper_n'], '.1f'):>13} "
+              f"{_v(pb['median_all_n'], '.1f') + ' -> ' + _v(pa['median_all_n'], '.1f'):>15} "
+              f"{wtl:>22}")
+    for band in ("5%", "10%", "20%"):
+        tb = [sum(v[k] for v in b["verdict"][band].values()) for k in ("wins", "ties", "losses")]
+        ta = [sum(v[k] for v in a["verdict"][band].values()) for k in ("wins", "ties", "losses")]
+        print(f"designed vs flat over every designed pair, band {band}: wins/ties/losses "
+              f"{tb[0]}/{tb[1]}/{tb[2]} -> {ta[0]}/{ta[1]}/{ta[2]}")
+    for key, text in (("axis_angle_median_deg", "normal vs closing axis, median deg"),
+                      ("axis_angle_over_10_share", "share of contacts over 10 deg"),
+                      ("training_rms_mm_median", "training residual (Fig 7), median mm"),
+                      ("novel_rms_mm_median", "novel residual (Fig 11), median mm"),
+                      ("novel_over_training", "novel / training"),
+                      ("seconds_per_plan_median", "seconds per plan, median")):
+        ratio = (a[key] / b[key] if b[key] else None) if a[key] is not None and b[key] else None
+        print(f"{text:<40} {_v(b[key], '.3f'):>8} -> {_v(a[key], '.3f'):<8} (x{_v(ratio, '.2f')})")
+    for label, fig in (("before", b), ("after", a)):
+        if "physics" in fig:
+            rho = ", ".join(f"{d} {_v(v, '.2f')}" for d, v in fig["physics"]["spearman"].items())
+            print(f"{label}: MuJoCo Spearman {rho}; designed beats flat agreed "
+                  f"{fig['physics']['beats_flat_agree']}")
+
+
+def main() -> None:
+    runs = [Path(p) for p in sys.argv[1:]]
+    if not runs or len(runs) % 2:
+        sys.exit("usage: python bench/runs.py BEFORE AFTER [BEFORE2 AFTER2 ...]")
+    out = []
+    for b, a in zip(runs[0::2], runs[1::2], strict=True):
+        fb, fa = figures(b), figures(a)
+        print_pair(fb, fa)
+        out.append({"before": fb, "after": fa})
+    print(json.dumps(out, default=str))
+
+
+if __name__ == "__main__":
+    main()
