@@ -95,8 +95,11 @@ def test_flat_tips_on_a_box_take_opposite_faces(tips):
 
 
 def test_groove_tips_take_opposite_edges_of_a_square_bar(tips):
+    """With the pads square to the grasp line, a groove fits an edge where the line runs along
+    the edge's bisector: an odd grid has the diagonal (α = -45°) on it (at 12, an even grid,
+    the line is 2° off it and the contacts 1 mm from the edges)."""
     bar = trimesh.creation.box(extents=[0.03, 0.03, 0.12])
-    p = PlannerParams.paper(iterations=12, levels=3)
+    p = PlannerParams.paper(iterations=13, levels=3)
     r = plan(bar, tips["groove"], tips["groove"], p, rng=0, centres=[[0.0, 0.0, 0.001]])
     for c in (r.best.c1, r.best.c2):
         assert np.allclose(np.abs(c[:2]), 0.015, atol=1e-3), c  # on a long edge
@@ -289,10 +292,10 @@ def test_batched_areas_are_extract_area(tips):
     checked = 0
     for i in range(len(level.pairs)):
         for q in range(len(level.ts)):
-            for side, c, n in ((0, level.pairs.c1[i], level.pairs.n1[i]),
-                               (1, level.pairs.c2[i], level.pairs.n2[i])):
+            c1, c2 = level.pairs.c1[i], level.pairs.c2[i]
+            for side, c, away in ((0, c1, c1 - c2), (1, c2, c2 - c1)):  # the fingers' frames
                 try:
-                    ref = extract_area(scene.cloud.points, scene.cloud.normals, c, n,
+                    ref = extract_area(scene.cloud.points, scene.cloud.normals, c, away,
                                        level.pointing[i, q], scene.matching.tip, min_points=0)
                 except ContactAreaError:
                     continue
