@@ -91,7 +91,7 @@ def figures(run_dir: Path) -> dict:
     pairs = {}
     for pair, g in ok.groupby("pair"):
         forces = per.get(pair, {"paper": [np.nan], "all": [np.nan]})
-        pairs[pair] = {"planned": int(len(g)),
+        pairs[pair] = {"planned": len(g),
                        "of": int((plans.pair == pair).sum()),
                        "median_rms_mm": float(g.rms_mm.median()),
                        "median_paper_n": float(np.median(forces["paper"])),
@@ -103,7 +103,7 @@ def figures(run_dir: Path) -> dict:
     designed = ok[ok.pair != FLAT]
     novel = float(designed.rms_mm.median()) if len(designed) else float("nan")
     angles = axis_angles(ok)
-    out = {"run": str(run_dir), "plans": int(len(plans)), "planned": int(len(ok)),
+    out = {"run": str(run_dir), "plans": len(plans), "planned": len(ok),
            "refused_some_at_rest": int(notes.str.contains("not held at rest").sum()),
            "refused_all_at_rest": int(notes.str.contains("no grasp the pads hold at rest").sum()),
            "pairs": pairs,

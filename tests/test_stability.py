@@ -367,7 +367,7 @@ def test_a_box_grasped_on_a_tilted_line_turns_flush_with_parallel_pads(tilt):
     flush with the pads (the soft layer takes the last fraction of a degree), where it holds
     the flat closed forms: 2 μ F along the faces, 2 F along the closing axis (MuJoCo the same,
     tests/test_physics.py). The friction that slipped while the box turned keeps only the
-    stretch it can carry (:func:`tipforge.equilibrium.relax_friction`); with the anchors where
+    stretch it can carry (:func:`tipforge.rest_friction.relax_friction`); with the anchors where
     the pads first closed the pull along the axis broke at 3.5 N."""
     p = StabilityParams(mu=TILT_MU)
     r = pull_test(BOX, tilted_box_grasp(tilt), FLAT, FLAT, p)

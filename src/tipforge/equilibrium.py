@@ -117,6 +117,14 @@ class Holds:
     def __len__(self) -> int:
         return len(self.holds)
 
+    def with_anchors(self, anchors: FloatArray) -> Holds:
+        """The same grasps with the friction anchors ``anchors`` (G, 2, E, 3, each pad's
+        frame) in the compiled wrench (:func:`tipforge.rest_friction.relax_friction`)."""
+        out = object.__new__(Holds)
+        out.__dict__.update(self.__dict__)
+        out.anchors = np.ascontiguousarray(anchors, dtype=np.float64)
+        return out
+
 
 @dataclass(frozen=True)
 class Wrench:
@@ -148,20 +156,10 @@ def wrench_reference(h: Hold, x: FloatArray) -> Wrench:
     (:class:`tipforge.pads.Opening`) with friction's axial part, the forces
     (:meth:`tipforge.pads.Grip.forces`), summed."""
     x = np.atleast_2d(x)
-    k, grip, grip_force = len(x), h.grip, h.grip_force
+    grip = h.grip
     shift, rot = x[:, :3], rotation_vectors(x[:, 3:] / h.length)
     m = grip.meet(rot, shift, h.com)
-    curve = Opening(m.delta.reshape(k, -1),
-                    np.broadcast_to(grip.k * grip.area, (2, grip.count)).reshape(-1),
-                    np.broadcast_to(grip.s, (2, grip.count)).reshape(-1))
-    r = curve.root(np.full(k, grip_force))
-    reached = np.isfinite(r)  # the pads meet the object at all
-    r = np.where(reached, r, 0.0)
-    for _ in range(2):  # friction's axial part: the gripper holds the whole axial load at F
-        f, _, pressure = grip.forces(m, r, h.mu)
-        extra = np.sum(f[..., 2] - pressure, axis=(1, 2)) / 2
-        r2 = curve.root(grip_force - extra)
-        r = np.where(np.isfinite(r2), r2, r)
+    r, reached = retraction(h, m)
     f, _, pressure = grip.forces(m, r, h.mu)
     frames_t = grip.frames.transpose(0, 2, 1)[None]                        # F^T per pad
     f_world = np.matmul(f, frames_t)                                       # (K, 2, E, 3)
@@ -170,6 +168,27 @@ def wrench_reference(h: Hold, x: FloatArray) -> Wrench:
     return Wrench(force=f_world.sum(axis=(1, 2)),
                   torque=np.cross(arm, f_world).sum(axis=(1, 2)),
                   loads=pressure.sum(axis=2), held=reached)
+
+
+def retraction(h: Hold, m: Meeting) -> tuple[FloatArray, np.ndarray]:
+    """(K,) the gripper's retraction at meetings ``m`` of poses (K,), and whether the pads meet
+    the object at all: the opening at which the pads hold the grip force
+    (:class:`tipforge.pads.Opening`), friction's axial part included (the gripper holds the
+    whole axial load at F)."""
+    grip, grip_force = h.grip, h.grip_force
+    k = m.delta.shape[0]
+    curve = Opening(m.delta.reshape(k, -1),
+                    np.broadcast_to(grip.k * grip.area, (2, grip.count)).reshape(-1),
+                    np.broadcast_to(grip.s, (2, grip.count)).reshape(-1))
+    r = curve.root(np.full(k, grip_force))
+    reached = np.isfinite(r)
+    r = np.where(reached, r, 0.0)
+    for _ in range(2):
+        f, _, pressure = grip.forces(m, r, h.mu)
+        extra = np.sum(f[..., 2] - pressure, axis=(1, 2)) / 2
+        r2 = curve.root(grip_force - extra)
+        r = np.where(np.isfinite(r2), r2, r)
+    return r, reached
 
 
 def residual(hs: Holds, w: Wrench) -> FloatArray:
@@ -393,58 +412,6 @@ def settle(hs: Holds) -> list[Settling]:
                                              squeeze=float(squeeze[g]), equilibrium=False,
                                              turned=turn(hs, best[g][1]))
             for g, f in enumerate(found)]
-
-
-def relax_friction(hs: Holds, rests: list[Settling]) -> Holds:
-    """The grasps with their friction's memory of the way to rest: an element whose stick
-    stretched past what its friction carries at the rest pose (``|stick| > μ N``) slipped on
-    the way there, so its anchor follows the object until the stretch is ``μ N / k_t`` (the
-    return mapping of elastic-plastic friction, done once, at rest). The rest's forces, and so
-    its equilibrium, are unchanged (a slipping element already pulled with ``μ N``); the pulls
-    then start from what a pad that let the object settle under it holds, not from the
-    anchors where the pads first closed (an object that turned or shifted into its rest pose,
-    between parallel pads, kept its whole settling motion as stretch otherwise). Grasps
-    without a rest pose keep their anchors."""
-    anchors = hs.anchors.copy()
-    for g, (h, rest) in enumerate(zip(hs.holds, rests, strict=True)):
-        if not rest.equilibrium:
-            continue
-        grip, x = h.grip, rest.x[None]
-        rot = rotation_vectors(x[:, 3:] / h.length)
-        m = grip.meet(rot, x[:, :3], h.com)
-        r = _retraction(h, m)
-        _, normal_force, _ = grip.forces(m, r, h.mu)
-        stretch = np.sqrt(np.sum(m.slip * m.slip, axis=-1))                  # (1, 2, E)
-        cap = h.mu * normal_force / (grip.kt * grip.area)[None]
-        keep = np.where(stretch > cap, cap / np.maximum(stretch, 1e-300), 1.0)
-        f = grip.frames
-        q_rot = np.matmul(np.matmul(f.transpose(0, 2, 1)[None], rot[:, None]), f[None])
-        # the anchor A maps to Q A + t: moving the stretch back by (1 - keep) s moves A by
-        # (1 - keep) Q^T s
-        back = np.matmul(((1.0 - keep)[..., None] * m.slip), q_rot)[0]           # (2, E, 3)
-        anchors[g] = grip.anchors - back
-    out = object.__new__(Holds)
-    out.__dict__.update(hs.__dict__)
-    out.anchors = np.ascontiguousarray(anchors)
-    return out
-
-
-def _retraction(h: Hold, m: Meeting) -> FloatArray:
-    """(K,) the gripper's retraction at meetings ``m`` of poses (K,): the opening at which the
-    pads hold the grip force, friction's axial part included (as :func:`wrench_reference`)."""
-    grip, grip_force = h.grip, h.grip_force
-    k = m.delta.shape[0]
-    curve = Opening(m.delta.reshape(k, -1),
-                    np.broadcast_to(grip.k * grip.area, (2, grip.count)).reshape(-1),
-                    np.broadcast_to(grip.s, (2, grip.count)).reshape(-1))
-    r = curve.root(np.full(k, grip_force))
-    r = np.where(np.isfinite(r), r, 0.0)
-    for _ in range(2):
-        f, _, pressure = grip.forces(m, r, h.mu)
-        extra = np.sum(f[..., 2] - pressure, axis=(1, 2)) / 2
-        r2 = curve.root(grip_force - extra)
-        r = np.where(np.isfinite(r2), r2, r)
-    return r
 
 
 def turn(hs: Holds, x: FloatArray) -> float:

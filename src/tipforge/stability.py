@@ -24,7 +24,7 @@ equilibrium*: the object slips out under no load at all, so it breaks at 0 N in 
 and is recorded as such (``equilibrium`` False).
 
 Friction at rest. The elements that slid while the object settled keep only the stick stretch
-their friction carries there (:func:`tipforge.equilibrium.relax_friction`), so a pull starts
+their friction carries there (:func:`tipforge.rest_friction.relax_friction`), so a pull starts
 from what pads that let the object settle under them hold.
 
 Pull. From the rest pose a load through the centre of mass pulls along a unit direction ``e``;
@@ -74,7 +74,6 @@ from tipforge.equilibrium import (
     Holds,
     Settling,
     follow,
-    relax_friction,
     settle,
 )
 from tipforge.errors import TipforgeError
@@ -82,6 +81,7 @@ from tipforge.fingertip import Design
 from tipforge.frames import finger_frames
 from tipforge.pads import Grip, Pad, PadError, object_raster
 from tipforge.printing import BaseSpec
+from tipforge.rest_friction import relax_friction
 from tipforge.sampling import PointCloud, centre_of_mass, check_mesh, sample_surface
 
 #: The paper's four pull directions (Fig 12) and the two along Y^F.
