@@ -226,15 +226,10 @@ def test_a_box_on_a_tilted_line_turns_flush_and_holds_the_flat_closed_forms_in_m
 def test_a_groove_on_a_chord_that_misses_the_cylinders_axis_centres_it_in_mujoco():
     """The groove pads on a chord 2 mm off the cylinder's axis (tests/test_stability.py):
     the cylinder shifts into the groove and holds 2 μ F / sin φ along its axis within 10 %."""
-    from tests.test_stability import trough_tangent_slope
+    from tests.test_stability import off_axis_groove
 
-    radius, miss = 0.010, 0.002
-    cyl = trimesh.creation.cylinder(radius=radius, height=0.12, sections=192)
-    x = np.sqrt(radius**2 - miss**2)
-    off = grasp_from_arrays([x, miss, 0], [-x, miss, 0], [x, miss, 0], [-x, miss, 0], [0, 0, 1])
-    tip = groove(1.0)
+    cyl, off, tip, closed = off_axis_groove()
     params = StabilityParams()
-    closed = 2 * params.mu * params.grip_force * np.sqrt(1 + trough_tangent_slope(tip, radius)**2)
     sim = physics.simulate_pull(cyl, off, tip, tip, params, directions=("+Y",))
     assert sim.equilibrium
     assert sim.force["+Y"] == pytest.approx(closed, rel=0.10)

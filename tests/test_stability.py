@@ -379,6 +379,18 @@ def test_a_box_grasped_on_a_tilted_line_turns_flush_with_parallel_pads(tilt):
         assert r.force[d] == pytest.approx(2 * p.grip_force, rel=0.05)
 
 
+def off_axis_groove(miss: float = 0.002, radius: float = 0.010):
+    """Groove pads on a chord ``miss`` off a cylinder's axis: the cylinder, the grasp, the
+    pad and the centred grasp's closed form along the axis, 2 μ F / sin φ (N)."""
+    cyl = trimesh.creation.cylinder(radius=radius, height=0.12, sections=192)
+    x = np.sqrt(radius**2 - miss**2)
+    off = grasp_from_arrays([x, miss, 0], [-x, miss, 0], [x, miss, 0], [-x, miss, 0], [0, 0, 1])
+    tip = groove(1.0)
+    p = StabilityParams()
+    closed = 2 * p.mu * p.grip_force * np.sqrt(1 + trough_tangent_slope(tip, radius)**2)
+    return cyl, off, tip, closed
+
+
 def test_a_groove_on_a_chord_that_misses_the_cylinders_axis_centres_it():
     """Groove pads square to a chord 2 mm off the cylinder's axis: the cylinder shifts across
     into the groove (its flanks push it there) and holds along its axis more than flat pads
@@ -388,13 +400,9 @@ def test_a_groove_on_a_chord_that_misses_the_cylinders_axis_centres_it():
     about a cap's stretch (~1.4 mm on this layer) instead of at once (measured 0.82 of the
     closed form; MuJoCo, whose friction has no such memory, meets it within 10 %,
     tests/test_physics.py)."""
-    radius, miss = 0.010, 0.002
-    cyl = trimesh.creation.cylinder(radius=radius, height=0.12, sections=192)
-    x = np.sqrt(radius**2 - miss**2)
-    off = grasp_from_arrays([x, miss, 0], [-x, miss, 0], [x, miss, 0], [-x, miss, 0], [0, 0, 1])
-    tip = groove(1.0)
+    miss = 0.002
+    cyl, off, tip, closed = off_axis_groove(miss)
     params = StabilityParams()
-    closed = 2 * params.mu * params.grip_force * np.sqrt(1 + trough_tangent_slope(tip, radius)**2)
     r = pull_test(cyl, off, tip, tip, params)
     assert r.equilibrium
     assert r.settled == pytest.approx(miss, abs=0.5e-3)
