@@ -331,6 +331,11 @@ def test_a_gripper_file_without_its_name_says_which_key_is_missing(tmp_path):
     ("name", '"gpj\\u202Eexe"', "expected a name without bidirectional or invisible characters, "
                               "got U+202E"),
     ("name", '"box\\u200B"', "got U+200B"),
+    # Unicode's Default_Ignorable_Code_Point and format characters, not a hand list: LRM, RLM,
+    # ALM, the soft hyphen, the Mongolian vowel separator, U+FFF9, the combining grapheme joiner
+    *[("name", f'"cu{esc}be"', f"got U+{esc[2:].upper()}")
+      for esc in ("\\u200e", "\\u200f", "\\u061c", "\\u00ad", "\\u180e", "\\ufff9",
+                  "\\u034f")],
 ])
 def test_escapes_and_hidden_characters_in_a_catalog_are_refused(tmp_path, field, value,
                                                                 expected):
@@ -556,3 +561,17 @@ def test_rows_from_before_the_benchmark_column_keep_their_catalog(tmp_path):
     got = store.read_table(run, "plans").to_pandas()
     assert sorted(zip(got.benchmark, got.object, strict=True)) == [("shipped", "cup"),
                                                                    ("ycb", "mug")]
+
+
+@pytest.mark.parametrize("content", [b"catalog: x\x00\n", b"catalog: \xff\n",
+                                     bytes(range(256)) * 2])
+def test_a_binary_or_non_utf8_yaml_file_is_one_line(tmp_path, content):
+    """A NUL byte, a byte that is not UTF-8, random bytes: one line naming the file, exit 2
+    (PyYAML's reader raised its own error, outside the checks, a traceback)."""
+    f = tmp_path / "c.yaml"
+    f.write_bytes(content)
+    for args in (["catalog", "check", str(f)], ["config", "check", str(f)]):
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 2, result.output
+        line = _one_line_error(result.output)
+        assert str(f) in line and ("not a UTF-8 text file" in line or "not a text file" in line)

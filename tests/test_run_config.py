@@ -79,6 +79,7 @@ def test_a_file_resolves_its_paths_against_its_folder(tmp_path: Path):
     ("design: {hop: 3}\n", "design: unknown key 'hop'"),
     ("design: {tip: {radius: 0.01}}\n", "design.tip: unknown key 'radius'"),
     ("design: {hops: -1}\n", "expected hops to be a count ≥ 0, got -1"),
+    ("design: {hops: 100000000}\n", "expected hops to be a count ≤ 1000 (defaults.MAX_BASIN_HOPS)"),
     ("design: {hops: 1.5}\n", "design.hops: expected an integer, got 1.5"),
     ("design: {k: 0}\n", "number of primitives k ≥ 1, got 0"),
     ("design: {clustering: fast}\n", "clustering in exact, ucs, heuristic, got 'fast'"),

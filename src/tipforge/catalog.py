@@ -40,6 +40,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import regex
+
 from tipforge.errors import CatalogError, GeometryError
 from tipforge.strict_yaml import MAX_CATALOG_BYTES, safe_yaml, show
 
@@ -218,6 +220,20 @@ HIDDEN_CHARACTERS = frozenset("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\
                               "\u200b\u2060\ufeff")
 
 
+#: The joiners some scripts need inside a word (Arabic, Indic): format characters, but kept.
+JOINERS = frozenset("\u200c\u200d")
+_IGNORABLE = regex.compile(r"\p{Default_Ignorable_Code_Point}|\p{Cf}")
+
+
+def _invisible(ch: str) -> bool:
+    """Whether a character is invisible in a name: Unicode's Default_Ignorable_Code_Point (the
+    soft hyphen, the combining grapheme joiner, the Mongolian vowel separator, variation
+    selectors, ...) or a format character (the marks LRM, RLM, ALM, the interlinear
+    annotations), but for ``JOINERS``: "cube", "cube\u200e" and "cub\u00ade" would all read
+    "cube"."""
+    return ch not in JOINERS and _IGNORABLE.match(ch) is not None
+
+
 def _name(value: Any, ctx: _Ctx) -> str:
     """An object's or a catalog's name: a non-empty string of at most MAX_NAME_CHARS
     characters, without control characters or line and paragraph separators (they would break
@@ -229,7 +245,7 @@ def _name(value: Any, ctx: _Ctx) -> str:
                        f"{len(name)}: {show(name)}")
     if any(unicodedata.category(ch) in ("Cc", "Zl", "Zp") for ch in name):
         raise ctx.fail(f"expected a name without control characters, got {show(name)}")
-    hidden = next((ch for ch in name if ch in HIDDEN_CHARACTERS), None)
+    hidden = next((ch for ch in name if ch in HIDDEN_CHARACTERS or _invisible(ch)), None)
     if hidden is not None:
         raise ctx.fail(f"expected a name without bidirectional or invisible characters, got "
                        f"U+{ord(hidden):04X} in {show(name)}")

@@ -73,6 +73,10 @@ K_MAX = 8
 #: the hops curve): most of the gap to the best of 50 random starts closed at a quarter of
 #: their cost; a design takes seconds and a print hours, and `--hops` buys the rest.
 BASIN_HOPS = 12
+#: Most basin hops a design may ask: 1000, about 80 times the default's work (minutes per
+#: fingertip here; the hops curve flattens well before, docs/benchmarks.md). A bound, like the
+#: planner's ``MAX_PLANNER_ITERATIONS``, so a mistyped count is refused, not run for days.
+MAX_BASIN_HOPS = 1000
 
 # --- Contact physics ------------------------------------------------------------------------
 #: Friction coefficient μ of the printed rubber-like pads on the objects: 0.5, a conservative

@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike
 from tipforge import bezier, defaults
 from tipforge.checks import FloatArray, check_points
 from tipforge.contact import ContactArea, TipShape
-from tipforge.defaults import MIN_AREA_POINTS
+from tipforge.defaults import MAX_BASIN_HOPS, MIN_AREA_POINTS
 from tipforge.errors import TipforgeError
 from tipforge.fingertip_sqp import (
     MM,
@@ -293,9 +293,13 @@ def design(
 
 
 def _hop_count(hops: int) -> int:
-    """``hops`` as an int, if it is a count ≥ 0 (an integral float is one, a bool is not)."""
+    """``hops`` as an int, if it is a count ≥ 0 and at most ``MAX_BASIN_HOPS`` (an integral
+    float is one, a bool is not)."""
     if isinstance(hops, bool) or int(hops) != hops or hops < 0:
         raise FingertipError(f"Expected hops to be a count ≥ 0, got {hops!r}")
+    if hops > MAX_BASIN_HOPS:
+        raise FingertipError(f"Expected hops to be a count ≤ {MAX_BASIN_HOPS} "
+                             f"(defaults.MAX_BASIN_HOPS), got {hops!r}")
     return int(hops)
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import re
 import reprlib
+import unicodedata
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +61,30 @@ _StrictLoader.add_implicit_resolver(
     list("-+0123456789."))
 
 
+def _text_of(file: Path) -> str:
+    """A YAML file's text: at most ``MAX_CATALOG_BYTES`` read (a file whose size the system
+    does not know, as under /proc, is bounded by what is read), UTF-8, and no control
+    character but tab and line breaks (a NUL byte or random bytes are not a text file, and a
+    control character would reach the terminal of whoever reads the error)."""
+    with open(file, "rb") as fh:
+        data = fh.read(MAX_CATALOG_BYTES + 1)
+    if len(data) > MAX_CATALOG_BYTES:
+        raise CatalogError(f"{file}: more than {MAX_CATALOG_BYTES // 2**20} MB is too large for "
+                           f"a catalog")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CatalogError(f"{file}: not a UTF-8 text file (byte 0x{data[exc.start]:02x} at "
+                           f"offset {exc.start})") from None
+    bad = next((i for i, ch in enumerate(text)
+                if ch not in "\t\n\r" and unicodedata.category(ch) == "Cc"), None)
+    if bad is not None:
+        line = text.count("\n", 0, bad) + 1
+        raise CatalogError(f"{file}: line {line}: not a text file (control character "
+                           f"U+{ord(text[bad]):04X})")
+    return text
+
+
 def safe_yaml(path: str | Path) -> Any:
     """Parse a YAML file with :class:`_StrictLoader`; errors are :class:`CatalogError` naming
     the file and the line."""
@@ -68,7 +93,7 @@ def safe_yaml(path: str | Path) -> Any:
     if size > MAX_CATALOG_BYTES:
         raise CatalogError(f"{file}: {size / 2**20:.1f} MB is too large for a catalog (at most "
                            f"{MAX_CATALOG_BYTES // 2**20} MB)")
-    loader = _StrictLoader(file.read_bytes())
+    loader = _StrictLoader(_text_of(file))
     try:
         return loader.get_single_data()
     except yaml.MarkedYAMLError as exc:

@@ -18,7 +18,7 @@ from tipforge.checks import check_seed
 from tipforge.clustering import METHODS as CLUSTERING_METHODS
 from tipforge.clustering import Clustering, ClusteringError, cluster, elbow_of
 from tipforge.contact import TipShape, difference_pairs
-from tipforge.defaults import BASIN_HOPS, DEFAULT_SEED, K_MAX, SAMPLING_DENSITY
+from tipforge.defaults import BASIN_HOPS, DEFAULT_SEED, K_MAX, MAX_BASIN_HOPS, SAMPLING_DENSITY
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design, design, flat, least_squares
 from tipforge.training import object_areas
@@ -67,6 +67,9 @@ class DesignParams:
                               f"{self.k!r}")
         if isinstance(self.hops, bool) or not isinstance(self.hops, int) or self.hops < 0:
             raise DesignError(f"design: expected hops to be a count ≥ 0, got {self.hops!r}")
+        if self.hops > MAX_BASIN_HOPS:
+            raise DesignError(f"design: expected hops to be a count ≤ {MAX_BASIN_HOPS} "
+                              f"(defaults.MAX_BASIN_HOPS), got {self.hops!r}")
         if self.clustering not in CLUSTERING_METHODS:
             raise DesignError(f"design: expected clustering in "
                               f"{', '.join(CLUSTERING_METHODS)}, got {self.clustering!r}")
