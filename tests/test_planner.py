@@ -458,6 +458,39 @@ def test_the_centre_of_mass_term_prefers_grasps_near_it(tips):
         near.best.cost + PlannerParams().com_weight * near.best.com_distance ** 2)
 
 
+@pytest.mark.slow
+def test_flat_pads_on_a_box_with_baxters_gripper_take_the_central_grasp():
+    """The simplest case, with the gripper: flat pads (20 × 30 mm) on a 50 × 70 × 120 mm box
+    go through its centre of mass (every face matches a flat pad, so the centre-of-mass term
+    decides), for every seed and grid, and the model holds the closed forms there: 2 μ F along
+    the face, 2 F along the closing axis. Baxter's gripper clears such a box only within a few
+    degrees of its faces' axes; with nine pointings over level 1's turn it executed nothing
+    through the centre and the plans went 35-40 mm off it (holding 3.3 N along the pointing
+    instead of 20 N): level 1's pointings are now a multiple of four
+    (:func:`tipforge.plan_scene.level_grid`). Ten plans (seeds 0-4 at two grids, ~40 s): the
+    loss depended on the seed's medial centres and on the grid, which no single plan shows."""
+    from tipforge.stability import StabilityParams, pull_test
+
+    tip = TipShape(width=0.02, length=0.03, depth=0.02)
+    pad = flat(tip)
+    box = trimesh.creation.box(extents=[0.05, 0.07, 0.12])
+    plans = {}
+    for iterations in (9, 16):
+        for seed in range(5):
+            r = plan(box, pad, pad, PlannerParams(iterations=iterations), rng=seed)
+            assert r.best is not None and r.best.collision_free, (iterations, seed)
+            assert r.best.com_distance < 0.002, (iterations, seed, r.best.com_distance)
+            plans[iterations, seed] = r.best
+    # an odd grid has the faces' normals on it (an even one is off them by a degree or two,
+    # and the pads square to that line meet the faces by an edge)
+    sp = StabilityParams()
+    held = pull_test(box, plans[9, 0], pad, pad, sp)
+    for d in ("+X", "-X", "+Y", "-Y"):
+        assert held.force[d] == pytest.approx(2 * sp.mu * sp.grip_force, rel=0.05)
+    for d in ("+Z", "-Z"):
+        assert held.force[d] == pytest.approx(2 * sp.grip_force, rel=0.05)
+
+
 BENCHMARK_OBJECTS = {o.name: o for o in load_catalog(shipped_catalog("benchmark")).objects}
 
 

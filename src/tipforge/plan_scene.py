@@ -307,12 +307,20 @@ def level_grid(params: PlannerParams, star: tuple[float, float, float], level: i
                iterations: int, pointings: int | None = None
                ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The α, β and t samples of a level around the best so far (Algorithm 2 lines 3-5);
-    ``pointings`` t samples (default ``iterations``)."""
+    ``pointings`` t samples (default ``iterations``). With the gripper's bodies (the realistic
+    mode), a whole turn of t (level 1) is sampled at the multiple of four nearest that count:
+    the quarter turns of the search frame are then on the grid, as an odd α, β grid puts the
+    frame's axes on the line grid. A gripper with little clearance executes a grasp only
+    within a few degrees of them on an axis-aligned object (a 50 mm box in Baxter's 88 mm
+    opening): nine pointings over a turn missed them, and the central grasp was lost."""
     shrink = float(params.kappa) ** level
     a, b, t = star
+    count = iterations if pointings is None else pointings
+    if level == 0 and params.gripper is not None:
+        count = 4 * max(1, int(round(count / 4)))
     return (np.linspace(a - np.pi / (2 * shrink), a + np.pi / (2 * shrink), iterations),
             np.linspace(b - np.pi / (2 * shrink), b + np.pi / (2 * shrink), iterations),
-            pointing_grid(t, np.pi / shrink, iterations if pointings is None else pointings))
+            pointing_grid(t, np.pi / shrink, count))
 
 
 def new_counts() -> dict[str, int]:
