@@ -95,6 +95,18 @@ DYNAMOMETER_LIMIT = 30.0
 # --- Loads an object must be held against (tipforge.coverage) ------------------------------
 #: Standard gravity (m/s²): an object's weight is its mass times this.
 GRAVITY = 9.80665
+
+#: Two forces within max(1 N, 10 % of the larger) are a tie in any verdict and in the
+#: realistic planner's choice by holding: a decision (a hand-held dynamometer's reading is not
+#: finer), not a property of either model (docs/design.md).
+TIE_FORCE_ABS = 1.0
+TIE_FORCE_REL = 0.10
+
+
+def forces_tie(a: float, b: float) -> bool:
+    """Whether two forces (N) are a tie: within max(``TIE_FORCE_ABS``, ``TIE_FORCE_REL`` of
+    the larger)."""
+    return abs(a - b) <= max(TIE_FORCE_ABS, TIE_FORCE_REL * max(a, b))
 #: Density (kg/m³) that makes a mass of an object's volume where its catalog entry states none:
 #: 1000, water. Solid plastics lie about it (PP 900, ABS 1050, PLA 1240) and so do the filled
 #: containers of everyday object sets (a full can or bottle is mostly water); a hollow or

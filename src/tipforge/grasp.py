@@ -48,13 +48,19 @@ class Grasp:
     tip: TipShape
     collision_free: bool | None = None
     clearance: float | None = None
+    #: the planner's holding score (N): the pull model's least break force over the choice's
+    #: directions, capped (None: not scored, as in the paper's mode)
+    holds: float | None = None
 
 
 @dataclass(frozen=True)
 class GraspPlan:
     """The planner's answer for one object and fingertip pair.
 
-    ``best`` is the grasp of least objective (None when ``feasible`` is False). ``levels``
+    ``best`` is the grasp the plan returns (None when ``feasible`` is False): the one of least
+    objective, or, with a holding score (the realistic default as the evaluate stage plans),
+    the one of least eq. 12 cost among those that hold the most
+    (:func:`tipforge.top_grasps.by_holding`). ``levels``
     holds per level: lines cast, contact pairs that passed the feasibility tests
     (``feasible_lines``), candidates (pairs × t, ``evaluated``), candidates with enough points
     (``scored``), candidates not scored exactly (``pruned``: skipped by the exact method's bound
@@ -89,6 +95,10 @@ class GraspPlan:
     gripper: str | None
     widened: int = 0
     note: str = ""
+    #: the executable grasp of least objective (eq. 12 and the centre-of-mass term): ``best``
+    #: itself where the plan chooses by fit, the grasp it passed over where it chooses by
+    #: holding (the paper's Fig 11 is drawn from both)
+    best_fit: Grasp | None = None
 
     @property
     def cost(self) -> float:

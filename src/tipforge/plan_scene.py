@@ -58,6 +58,8 @@ class Scene:
     distance: ObjectDistance | None
     #: the plan's acceptance test of the grasps it returns (None: none), and those it refused
     accept: Accept | None = None
+    #: the holding score the plan chooses by (None: it chooses by fit)
+    score: HoldScore | None = None
     unheld: list[Grasp] = field(default_factory=list)
     #: refused grasps whose neighbourhoods (contacts within ``distinct_distance``) a search
     #: for a held grasp treats as taken (:func:`tipforge.planner.plan`, once all were refused)
@@ -72,6 +74,9 @@ class Scene:
 #: A test of grasps the planner is about to return (True: it may return the grasp): the
 #: evaluate stage passes the stability model's rest pose (tipforge.stability.Holding).
 Accept = Callable[[list["Grasp"]], list[bool]]
+#: How much each grasp holds (N, capped; 0 without a rest pose): the realistic planner chooses
+#: by it (the evaluate stage passes the stability model's, tipforge.stability.Holding.forces).
+HoldScore = Callable[[list["Grasp"]], list[float]]
 
 
 @lru_cache(maxsize=32)
@@ -95,7 +100,8 @@ def check_design(design: Design, name: str) -> Design:
 
 def prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: PlannerParams,
             rng: np.random.Generator, frame: ArrayLike | None,
-            accept: Accept | None = None, observed: Observed | None = None) -> Scene:
+            accept: Accept | None = None, observed: Observed | None = None,
+            score: HoldScore | None = None) -> Scene:
     """The object ``mesh`` prepared for planning. With ``observed`` the points are those seen
     (not samples of the mesh, which is then the space that may be occupied) and the centre of
     mass is taken at their centroid (the unseen side's mass is unknown)."""
@@ -130,7 +136,7 @@ def prepare(mesh: trimesh.Trimesh, tip_a: Design, tip_b: Design, params: Planner
                   standoffs=(0.0, 0.0) if g is None else (g.standoff(a), g.standoff(b)),
                   distance=None if g is None else ObjectDistance(
                       rays, bool(mesh.is_watertight and mesh.is_winding_consistent)),
-                  accept=accept, observed=observed)
+                  accept=accept, score=score, observed=observed)
 
 
 def perceived_params(params: PlannerParams) -> PlannerParams:
@@ -317,7 +323,7 @@ def level_grid(params: PlannerParams, star: tuple[float, float, float], level: i
     a, b, t = star
     count = iterations if pointings is None else pointings
     if level == 0 and params.gripper is not None:
-        count = 4 * max(1, int(round(count / 4)))
+        count = 4 * max(1, round(count / 4))
     return (np.linspace(a - np.pi / (2 * shrink), a + np.pi / (2 * shrink), iterations),
             np.linspace(b - np.pi / (2 * shrink), b + np.pi / (2 * shrink), iterations),
             pointing_grid(t, np.pi / shrink, count))

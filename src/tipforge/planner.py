@@ -65,6 +65,7 @@ from tipforge.perception import Observed
 from tipforge.plan_scene import (
     Accept,
     Collisions,
+    HoldScore,
     Scene,
     candidate_grasp,
     cast_level,
@@ -80,7 +81,15 @@ from tipforge.planner_params import (
     PlannerError,
     PlannerParams,
 )
-from tipforge.top_grasps import distinct_grasps, final_best, first_held, with_clearance
+from tipforge.top_grasps import (
+    by_holding,
+    distinct_grasps,
+    final_best,
+    first_held,
+    grasp_key,
+    holding_pool,
+    with_clearance,
+)
 
 # the planner's public vocabulary, used as ``tipforge.planner.X``
 __all__ = ["ANTIPODAL", "CENTRE_MODES", "CROSSINGS", "MAX_WIDEN", "Accept", "Centre", "Grasp",
@@ -199,22 +208,82 @@ def _centres_searched(scene: Scene, method: str, centres: ArrayLike | None,
     return candidates, found
 
 
+@dataclass(frozen=True)
+class _Returned:
+    """What a plan returns: its grasp, its top list, the best-fitting executable grasp, every
+    search made, and the rounds searched past refused places."""
+
+    best: Grasp | None
+    top: tuple[Grasp, ...]
+    best_fit: Grasp | None
+    found: list[_Search]
+    held_rounds: int
+
+
 def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.random.Generator,
-              counts: list[dict[str, int]], found: list[_Search]
-              ) -> tuple[Grasp | None, tuple[Grasp, ...], list[_Search], int]:
-    """The grasp a plan returns, its top list, every search made, and the rounds searched past
-    refused places (:func:`_held_elsewhere`, only where every grasp found was refused)."""
+              counts: list[dict[str, int]], found: list[_Search]) -> _Returned:
+    """The grasp a plan returns and the rest of :class:`_Returned`: with a holding score, the
+    pool's grasp that holds the most (:func:`_chosen_by_holding`); else the best by objective
+    the ``accept`` test holds, searching past refused places (:func:`_held_elsewhere`) only
+    where every grasp found was refused."""
     p = scene.params
     best, everything, _ = _merged(found, p.levels)
+    if scene.score is not None:
+        chosen = _chosen_by_holding(scene, everything)
+        if chosen is not None:
+            return chosen if chosen.best is not None else _held_search(
+                scene, method, centres, gen, counts, found, everything, chosen.best_fit)
     top = distinct_grasps(scene, everything, p.top_k, p.distinct_distance)
     best = final_best(scene, best, top)
     if best is not None or not scene.unheld or p.gripper is None:
-        return best, top, found, 0
+        return _Returned(best=best, top=top, best_fit=best if scene.accept is None else None,
+                         found=found, held_rounds=0)
     # the held rounds' work is not the plan's level counts (those count the gripper's
     # rejections, and the rounds reject refused places too): the note tells of them
     best, again, rounds = _held_elsewhere(scene, method, centres, gen,
                                           [new_counts() for _ in counts])
-    return best, () if best is None else (best,), found + again, rounds
+    return _Returned(best=best, top=() if best is None else (best,), best_fit=None,
+                     found=found + again, held_rounds=rounds)
+
+
+def _chosen_by_holding(scene: Scene, everything: list[Grasp]) -> _Returned | None:
+    """The choice by holding (docs/design.md): the pool of distinct executable grasps
+    (:func:`tipforge.top_grasps.holding_pool`) scored in one batch, returned in the order of
+    :func:`tipforge.top_grasps.by_holding`; None without an executable grasp, a result with no
+    ``best`` where none of the pool holds anything (its grasps then count as refused)."""
+    p = scene.params
+    pool = holding_pool(scene, everything, int(p.top_k), float(p.distinct_distance))
+    if not pool or scene.score is None:
+        return None
+    ordered = by_holding(pool, list(scene.score(pool)))
+    held = [g for g in ordered if g.holds]
+    best_fit = next(g for g in ordered if grasp_key(g) == grasp_key(pool[0]))
+    if not held:
+        scene.unheld.extend(pool)
+        return _Returned(best=None, top=(), best_fit=best_fit, found=[], held_rounds=0)
+    return _Returned(best=held[0], top=tuple(held[:int(p.top_k)]), best_fit=best_fit,
+                     found=[], held_rounds=0)
+
+
+def _held_search(scene: Scene, method: str, centres: ArrayLike | None,
+                 gen: np.random.Generator, counts: list[dict[str, int]], found: list[_Search],
+                 everything: list[Grasp], best_fit: Grasp | None) -> _Returned:
+    """Where no grasp of the pool holds anything: the best grasp by objective beyond the
+    pool's places that the ``accept`` test holds at rest, then the searches past refused
+    places; the grasp found is scored."""
+    p = scene.params
+    ranked = sorted(everything, key=lambda g: g.objective)
+    held = first_held(scene, ranked, p.distinct_distance)
+    rounds, again = 0, list[_Search]()
+    if held is not None:
+        held = with_clearance(scene, [held])[0]
+    elif p.gripper is not None:
+        held, again, rounds = _held_elsewhere(scene, method, centres, gen,
+                                              [new_counts() for _ in counts])
+    if held is not None and scene.score is not None:
+        held = by_holding([held], list(scene.score([held])))[0]
+    return _Returned(best=held, top=() if held is None else (held,), best_fit=best_fit,
+                     found=found + again, held_rounds=rounds)
 
 
 #: Searches for a held grasp once the ``accept`` test refused every grasp the gripper
@@ -339,6 +408,7 @@ def plan(
     search_frame: ArrayLike | None = None,
     accept: Accept | None = None,
     observed: Observed | None = None,
+    score: HoldScore | None = None,
 ) -> GraspPlan:
     """Plan the grasp whose contact areas best match the two fingertips (Algorithm 2, in the
     mode of ``params``).
@@ -359,6 +429,11 @@ def plan(
         model's rest pose, so the planner returns no grasp the model cannot hold).
     observed : what a sensor saw (:mod:`tipforge.perception`): ``mesh`` is then the space that
         may be occupied, and a contact counts only on the observed points.
+    score : how much each grasp holds (N; :class:`tipforge.stability.Holding`'s ``forces``):
+        the plan then chooses by holding among its distinct executable grasps
+        (:func:`tipforge.top_grasps.holding_pool`, :func:`tipforge.top_grasps.by_holding`),
+        asking ``accept`` only where none of them holds anything. The evaluate stage passes it
+        in the realistic mode; the paper's mode chooses by eq. 12 alone.
 
     Returns a :class:`GraspPlan`.
     """
@@ -369,11 +444,12 @@ def plan(
     if method not in METHODS:
         raise PlannerError(f"Expected method in {', '.join(map(repr, METHODS))}, got {method!r}")
     gen = np.random.default_rng(rng)
-    scene = prepare(mesh, tip_a, tip_b, params, gen, search_frame, accept, observed)
+    scene = prepare(mesh, tip_a, tip_b, params, gen, search_frame, accept, observed, score)
     counts = [new_counts() for _ in range(params.levels)]
     candidates, found = _centres_searched(scene, method, centres, gen, counts)
     widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
-    best, top, found, held_rounds = _returned(scene, method, centres, gen, counts, found)
+    out = _returned(scene, method, centres, gen, counts, found)
+    best, top, found, held_rounds = out.best, out.top, out.found or found, out.held_rounds
     searched = _merged(found, params.levels)[2]
     note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld),
                        "" if observed is None else observed.rule, held_rounds)
@@ -386,4 +462,4 @@ def plan(
                                                ).reshape(-1, 3),
                      seconds=time.perf_counter() - t0, method=method, mode=params.mode,
                      gripper=None if params.gripper is None else params.gripper.name,
-                     widened=widened, note=note)
+                     widened=widened, note=note, best_fit=out.best_fit)

@@ -65,7 +65,7 @@ import trimesh
 from numpy.typing import ArrayLike
 
 from tipforge.checks import FloatArray, check_vector
-from tipforge.defaults import GRIP_FORCE, MU, SAMPLING_DENSITY
+from tipforge.defaults import DYNAMOMETER_LIMIT, GRIP_FORCE, MU, SAMPLING_DENSITY
 from tipforge.equilibrium import (
     PULL_ANGLE,
     SETTLE_ANGLE,
@@ -353,6 +353,29 @@ class Holding:
         out.cloud = cloud
         out.com = check_vector(com, "centre of mass", nonzero=False)
         out.tips = (tip_a, tip_b)
+        return out
+
+    def forces(self, grasps: list[Any], cap: float = DYNAMOMETER_LIMIT) -> list[float]:
+        """How much each grasp holds (N): its least break force over the six directions of
+        :data:`DIRECTIONS` (in a top-down pick gravity pulls along the pointing, ±Y^F, which
+        the paper's four leave out), each pull stopped once it holds ``cap``; 0 for a grasp
+        with no rest pose or whose pads cannot close. Every grasp is settled and pulled in
+        one batch (the planner's choice by holding); equal, grasp by grasp, to
+        :func:`pull_test` on the same sampling (tested)."""
+        held, where = [], []
+        for i, g in enumerate(grasps):
+            try:
+                held.append(hold(self.cloud, as_grasp(g), *self.tips, self.params, None,
+                                 self.com))
+                where.append(i)
+            except TipforgeError:  # the pads cannot close on the object: it holds nothing
+                continue
+        out = [0.0] * len(grasps)
+        if held:
+            dirs = np.stack([pull_directions(h) for h in held])
+            f, _, _ = break_forces(Holds(held), dirs, self.params, hold_at=cap)
+            for i, row in zip(where, f, strict=True):
+                out[i] = float(min(row.min(), cap))
         return out
 
     def __call__(self, grasps: list[Any]) -> list[bool]:

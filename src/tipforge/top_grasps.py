@@ -3,10 +3,12 @@ accepted by the gripper's check and the plan's ``accept`` test, with its clearan
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 
+from tipforge.defaults import DYNAMOMETER_LIMIT, TIE_FORCE_ABS, TIE_FORCE_REL
 from tipforge.grasp import Grasp
 from tipforge.gripper import collision_free
 from tipforge.plan_scene import Scene, near_grasps, pair_distances
@@ -36,12 +38,13 @@ HELD_SEARCH_CHECKS = 256
 HELD_SEARCH_BATCH = 8
 
 
-def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
-                    ) -> tuple[Grasp, ...]:
-    """The ``k`` best grasps by objective whose contacts differ by ``distance``, each accepted
-    by the gripper's check (tested now, in batches, where the search did not): among the
-    ``TOP_POOL`` best candidates, testing at most ``TOP_CHECKS`` of them."""
-    ordered = sorted(grasps, key=lambda g: g.objective)
+def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float,
+                    key: Callable[[Grasp], float] | None = None) -> tuple[Grasp, ...]:
+    """The ``k`` best grasps by objective (or by ``key``) whose contacts differ by
+    ``distance``, each accepted by the gripper's check (tested now, in batches, where the
+    search did not): among the ``TOP_POOL`` best candidates, testing at most ``TOP_CHECKS`` of
+    them."""
+    ordered = sorted(grasps, key=key or (lambda g: g.objective))
     pool = ordered[:TOP_POOL]
     if not pool:
         return ()
@@ -87,7 +90,7 @@ def distinct_grasps(scene: Scene, grasps: list[Grasp], k: int, distance: float
     # the search certified the verdicts; the returned grasps get their clearance resolved (the
     # same verdict by construction: tipforge.collision, "One verdict")
     return tuple(sorted(with_clearance(scene, chosen_grasps),
-                        key=lambda g: g.objective))
+                        key=key or (lambda g: g.objective)))
 
 
 def first_held(scene: Scene, ordered: list[Grasp], distance: float) -> Grasp | None:
@@ -196,3 +199,52 @@ def final_best(scene: Scene, best: Grasp | None, top: tuple[Grasp, ...]) -> Gras
         return top[0] if top else None
     return with_clearance(scene, [best])[0]
 
+
+
+# --- the choice by holding --------------------------------------------------------------------
+
+#: The pool the realistic planner chooses from by holding: the ``top_k`` distinct executable
+#: grasps by its objective (eq. 12 and the weak centre-of-mass term), and the ``top_k`` by eq.
+#: 12 with a strong one, ``POOL_COM_WEIGHT`` (ten times ``PlannerParams.com_weight``: re-planned
+#: with it on the shipped benchmark, the designed pairs' median least break force rose from
+#: 1.6-4.8 N to 7.5-9.8 N while flat pads kept theirs; issue 38's measurement at e5e4d0c). A
+#: pull through the centre of mass turns an object in pads that grip it far from there.
+POOL_COM_WEIGHT = 1.6e-2
+#: Holding scores are compared capped at the paper's dynamometer limit: past it a grasp holds
+#: what the paper's test can tell, and more does not outrank a better fit.
+HOLD_CAP = DYNAMOMETER_LIMIT
+
+
+def holding_pool(scene: Scene, grasps: list[Grasp], k: int, distance: float
+                 ) -> list[Grasp]:
+    """The grasps the choice by holding compares (``POOL_COM_WEIGHT``): distinct executable
+    grasps, the best by objective first, then the best by eq. 12 with a strong pull towards
+    the centre of mass, copies dropped; no ``accept`` test is asked (holding is the test)."""
+    free = replace(scene, accept=None)
+    by_fit = distinct_grasps(free, grasps, k, distance)
+    by_com = distinct_grasps(free, grasps, k, distance,
+                             key=lambda g: g.cost + POOL_COM_WEIGHT * g.com_distance ** 2)
+    seen: set[tuple[float, ...]] = set()
+    out = []
+    for g in (*by_fit, *by_com):
+        if grasp_key(g) not in seen:
+            seen.add(grasp_key(g))
+            out.append(g)
+    return out
+
+
+def by_holding(grasps: list[Grasp], forces: list[float]) -> list[Grasp]:
+    """``grasps`` in the order the realistic planner returns them, each with its holding score
+    (``Grasp.holds``, capped at ``HOLD_CAP``): repeatedly, of the grasps left whose score ties
+    the greatest left (within max(1 N, 10 %): ``defaults.forces_tie``), the one of least eq. 12
+    cost. A grasp that holds nothing (no rest pose: 0 N) never comes before one that holds."""
+    left = [(g, min(float(f), HOLD_CAP)) for g, f in zip(grasps, forces, strict=True)]
+    out: list[Grasp] = []
+    while left:
+        top = max(f for _, f in left)
+        band = max(TIE_FORCE_ABS, TIE_FORCE_REL * top)
+        near = [i for i, (_, f) in enumerate(left) if f >= top - band and (f > 0 or top == 0)]
+        pick = min(near, key=lambda i: left[i][0].cost)
+        g, f = left.pop(pick)
+        out.append(replace(g, holds=f))
+    return out

@@ -174,11 +174,13 @@ def plan_pair(seen: Perceived, too_large: str, designs: Mapping[str, Design],
         return _unplanned_tables(obj, pair, params, "too large", too_large, run_id)
     tips = (designs[pair[0]], designs[pair[1]])
     try:
-        # the planner returns only grasps the stability model holds at rest (one notion of a
-        # holdable grasp), asked of the few it is about to return
-        result = plan(seen.solid, *tips, params.planner, rng=seed,
-                      accept=holding(seen, tips, params.stability, seed),
-                      observed=seen.observed)
+        # the realistic planner chooses by holding (the pull model's least break force over
+        # six directions, in one batch over its pool of distinct executable grasps), and asks
+        # the rest pose only where none of them holds; the paper's mode is Algorithm 2 alone
+        model = (holding(seen, tips, params.stability, seed)
+                 if params.planner.mode == "realistic" else None)
+        result = plan(seen.solid, *tips, params.planner, rng=seed, accept=model,
+                      score=None if model is None else model.forces, observed=seen.observed)
     except TipforgeError as exc:
         raise type(exc)(f"object {obj.name!r}, pair {name}: {exc}") from exc
     judged = judged_on_truth(seen, result, tips, params, seed)
