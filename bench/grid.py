@@ -61,19 +61,15 @@ def shipped_meshes() -> dict:
 
 
 def one_plan(mesh, tips, pair, mode: str, iterations: int):
-    from tipforge.app.evaluation import holding
+    from tipforge.grasp_planning import plan
     from tipforge.gripper import GripperSpec
-    from tipforge.perception import perceive_mesh
-    from tipforge.planner import PlannerParams, plan
-    from tipforge.stability import StabilityParams
+    from tipforge.planner import PlannerParams
 
     a, b = tips[pair[0]], tips[pair[1]]
     if mode == "paper":
         return plan(mesh, a, b, PlannerParams.paper(iterations=iterations), rng=0)
-    seen = perceive_mesh(mesh)
     params = PlannerParams(iterations=iterations, gripper=GripperSpec())
-    return plan(mesh, a, b, params, rng=0,
-                accept=holding(seen, (a, b), StabilityParams(), 0))
+    return plan(mesh, a, b, params, rng=0)
 
 
 def warm_up(tips: dict) -> None:

@@ -29,14 +29,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from planner import designs, shared_meshes
 
-from tipforge.app.evaluation import holding
 from tipforge.contact import rms_mm
 from tipforge.defaults import PIPELINE_PLANNER_ITERATIONS
+from tipforge.grasp_planning import plan
 from tipforge.gripper import GripperSpec
 from tipforge.perception import perceive_mesh, perceive_scan, unseen_reach
-from tipforge.planner import PlannerParams, plan
+from tipforge.planner import PlannerParams
 from tipforge.scans import ScanSpec, simulate_scan
-from tipforge.stability import StabilityParams
 from tipforge.truth import judge
 
 SOURCES = ("mesh", "2 views", "1 view")
@@ -53,8 +52,7 @@ def perceived(mesh, source: str, noise: float):
 
 def one_plan(name, mesh, seen, tips, pair, mode, params, build_s) -> dict:
     a, b = tips[pair[0]], tips[pair[1]]
-    accept = holding(seen, (a, b), StabilityParams(), 0) if mode == "realistic" else None
-    r = plan(seen.solid, a, b, params, rng=0, accept=accept, observed=seen.observed)
+    r = plan(seen.solid, a, b, params, rng=0, observed=seen.observed)
     row = {"object": name, "source": seen.perception, "pair": "-".join(pair), "mode": mode,
            "feasible": r.feasible, "seconds": r.seconds, "perceive_seconds": build_s,
            "rms_mm": None, "truth_rms_mm": None, "truth_free": None, "touched": None,

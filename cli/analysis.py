@@ -66,7 +66,7 @@ def recommend(
                         "any pair of the printed designs may be mounted; default: 2, or every "
                         "design where there are fewer)")] = None,
     load: Annotated[float | None, typer.Option(
-        help="A fixed load (N) every grasp must hold in every paper direction (default: the "
+        help="A fixed load (N) every grasp must hold in every pull direction (default: the "
              "object's weight × the safety factor)")] = None,
     safety_factor: Annotated[float, typer.Option(
         help="Factor on an object's weight for its load")] = LOAD_SAFETY_FACTOR,

@@ -8,3 +8,15 @@ orchestration lives in the ``flows`` and ``tasks`` packages of the same distribu
 from __future__ import annotations
 
 __version__ = "0.1.0"
+
+__all__ = ["plan"]
+
+
+def __getattr__(name: str) -> object:
+    # ``tipforge.plan`` without importing the numerical core on ``import tipforge`` (the
+    # command line's start-up and the architecture tests import the package alone)
+    if name == "plan":
+        from tipforge.grasp_planning import plan
+
+        return plan
+    raise AttributeError(f"module 'tipforge' has no attribute {name!r}")

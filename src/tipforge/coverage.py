@@ -1,6 +1,6 @@
 """Which objects a fingertip pair holds: an object is *covered* by a pair when its plan is
 feasible, free of the gripper's bodies, held at rest, and resists the object's load in every
-paper direction (the pull test, :mod:`tipforge.stability`).
+direction (the pull test, :mod:`tipforge.stability`).
 
 The load is the object's weight times a safety factor (``defaults.LOAD_SAFETY_FACTOR``), its
 mass from the catalog's ``mass`` or, where the entry states none, its volume times a default
@@ -24,7 +24,7 @@ import pandas as pd
 from tipforge.catalog import CatalogObject, show
 from tipforge.defaults import GRAVITY, LOAD_SAFETY_FACTOR, OBJECT_DENSITY
 from tipforge.errors import TipforgeError
-from tipforge.stability import PAPER_DIRECTIONS
+from tipforge.stability import DIRECTIONS
 
 
 class CoverageError(TipforgeError):
@@ -108,20 +108,23 @@ COLUMNS = ("object", "pair", "tip_a", "tip_b", "load_n", "mass_kg", "mass_source
            "least_break_n", "margin", "covered", "reason")
 
 
-def coverage(plans: pd.DataFrame, stability: pd.DataFrame, loads: dict[str, ObjectLoad]
-             ) -> pd.DataFrame:
+def coverage(plans: pd.DataFrame, stability: pd.DataFrame, loads: dict[str, ObjectLoad],
+             *, directions: tuple[str, ...] = DIRECTIONS) -> pd.DataFrame:
     """One row per (object, pair) of ``plans`` whose object has a load: whether the pair
-    covers it, its least break force over the paper directions (N), the margin (that force
-    over the load; ≥ 1 where covered) and, where not covered, why."""
-    paper = stability[stability.direction.isin(PAPER_DIRECTIONS)]
-    forces = {key: g for key, g in paper.groupby(["object", "pair"], sort=False)}
+    covers it, its least break force over ``directions`` (N; default all six, the directions
+    the realistic planner chooses by: in a top-down pick gravity pulls along the pointing,
+    ±Y^F; ``stability.PAPER_DIRECTIONS`` for the paper's four), the margin (that force over
+    the load; ≥ 1 where covered) and, where not covered, why."""
+    pulled = stability[stability.direction.isin(directions)]
+    forces = {key: g for key, g in pulled.groupby(["object", "pair"], sort=False)}
     rows = []
     for plan in plans.to_dict("records"):
         obj = str(plan["object"])
         if obj not in loads:
             continue
         load = loads[obj]
-        least, reason = _least_break(plan, forces.get((obj, plan["pair"])), load.load)
+        least, reason = _least_break(plan, forces.get((obj, plan["pair"])), load.load,
+                                     directions)
         margin = least / load.load if least is not None and load.load is not None else None
         rows.append({"object": obj, "pair": plan["pair"], "tip_a": plan["tip_a"],
                      "tip_b": plan["tip_b"], "load_n": load.load, "mass_kg": load.mass,
@@ -130,9 +133,9 @@ def coverage(plans: pd.DataFrame, stability: pd.DataFrame, loads: dict[str, Obje
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
-def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: float | None
-                 ) -> tuple[float | None, str]:
-    """(least break force over the paper directions or None, why the plan (a ``plans`` row)
+def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: float | None,
+                 directions: tuple[str, ...]) -> tuple[float | None, str]:
+    """(least break force over ``directions`` or None, why the plan (a ``plans`` row)
     does not cover its object: "" where it does)."""
     if plan["status"] != "ok" or not plan["feasible"]:
         note = f": {plan['message']}" if plan["message"] else ""
@@ -148,7 +151,7 @@ def _least_break(plan: Mapping[Any, Any], forces: pd.DataFrame | None, load: flo
         return None, "no pull test recorded"
     if not bool(forces.equilibrium.iloc[0]):
         return None, "not held at rest (the stability model)"
-    missing = sorted(set(PAPER_DIRECTIONS) - set(forces.direction))
+    missing = sorted(set(directions) - set(forces.direction))
     if missing:
         return None, f"no pull test in {', '.join(missing)}"
     weakest = int(np.argmin(forces.break_force.to_numpy()))

@@ -113,7 +113,7 @@ def forces_tie(a: float, b: float) -> bool:
 #: lightly filled object weighs less, so the load is conservative for it. A catalog ``mass``
 #: (kg) replaces it for that object.
 OBJECT_DENSITY = 1000.0
-#: Factor on an object's weight for the load its grasp must hold in every paper direction: 2,
+#: Factor on an object's weight for the load its grasp must hold in every direction: 2,
 #: the weight again for the accelerations of a brisk pick-and-place (about 1 g) on top of
 #: gravity's own. ``--load`` replaces weight × factor by a fixed load.
 LOAD_SAFETY_FACTOR = 2.0

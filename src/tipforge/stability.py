@@ -355,6 +355,19 @@ class Holding:
         out.tips = (tip_a, tip_b)
         return out
 
+    def _holds(self, grasps: list[Any]) -> tuple[list[Hold], list[int]]:
+        """The pads on each grasp that closes on the object, and their indices in ``grasps``
+        (a grasp whose pads cannot close has no rest pose and holds nothing)."""
+        held, where = [], []
+        for i, g in enumerate(grasps):
+            try:
+                held.append(hold(self.cloud, as_grasp(g), *self.tips, self.params, None,
+                                 self.com))
+                where.append(i)
+            except TipforgeError:
+                continue
+        return held, where
+
     def forces(self, grasps: list[Any], cap: float = DYNAMOMETER_LIMIT) -> list[float]:
         """How much each grasp holds (N): its least break force over the six directions of
         :data:`DIRECTIONS` (in a top-down pick gravity pulls along the pointing, ±Y^F, which
@@ -362,14 +375,7 @@ class Holding:
         with no rest pose or whose pads cannot close. Every grasp is settled and pulled in
         one batch (the planner's choice by holding); equal, grasp by grasp, to
         :func:`pull_test` on the same sampling (tested)."""
-        held, where = [], []
-        for i, g in enumerate(grasps):
-            try:
-                held.append(hold(self.cloud, as_grasp(g), *self.tips, self.params, None,
-                                 self.com))
-                where.append(i)
-            except TipforgeError:  # the pads cannot close on the object: it holds nothing
-                continue
+        held, where = self._holds(grasps)
         out = [0.0] * len(grasps)
         if held:
             dirs = np.stack([pull_directions(h) for h in held])
@@ -379,14 +385,7 @@ class Holding:
         return out
 
     def __call__(self, grasps: list[Any]) -> list[bool]:
-        held, where = [], []
-        for i, g in enumerate(grasps):
-            try:
-                held.append(hold(self.cloud, as_grasp(g), *self.tips, self.params, None,
-                                 self.com))
-                where.append(i)
-            except TipforgeError:
-                continue
+        held, where = self._holds(grasps)
         out = [False] * len(grasps)
         if held:
             for i, rest in zip(where, settle(Holds(held)), strict=True):

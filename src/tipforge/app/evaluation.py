@@ -29,10 +29,11 @@ from tipforge.defaults import (
 )
 from tipforge.errors import TipforgeError
 from tipforge.fingertip import Design
+from tipforge.grasp_planning import plan
 from tipforge.perception import Perceived, perceive_object, perception_of, unseen_reach
-from tipforge.planner import PlannerParams, plan
+from tipforge.planner import PlannerParams
 from tipforge.robustness import robustness
-from tipforge.stability import Holding, StabilityParams, pull_test
+from tipforge.stability import StabilityParams, pull_test
 from tipforge.training import object_seed
 from tipforge.truth import OnTruth, judge, on_true_contacts
 
@@ -174,13 +175,9 @@ def plan_pair(seen: Perceived, too_large: str, designs: Mapping[str, Design],
         return _unplanned_tables(obj, pair, params, "too large", too_large, run_id)
     tips = (designs[pair[0]], designs[pair[1]])
     try:
-        # the realistic planner chooses by holding (the pull model's least break force over
-        # six directions, in one batch over its pool of distinct executable grasps), and asks
-        # the rest pose only where none of them holds; the paper's mode is Algorithm 2 alone
-        model = (holding(seen, tips, params.stability, seed)
-                 if params.planner.mode == "realistic" else None)
-        result = plan(seen.solid, *tips, params.planner, rng=seed, accept=model,
-                      score=None if model is None else model.forces, observed=seen.observed)
+        # tipforge.plan: the realistic planner chooses by holding, the paper's mode by eq. 12
+        result = plan(seen.solid, *tips, params.planner, rng=seed, stability=params.stability,
+                      observed=seen.observed)
     except TipforgeError as exc:
         raise type(exc)(f"object {obj.name!r}, pair {name}: {exc}") from exc
     judged = judged_on_truth(seen, result, tips, params, seed)
@@ -196,17 +193,6 @@ def plan_pair(seen: Perceived, too_large: str, designs: Mapping[str, Design],
                                             store.plan_points_rows(obj.name, name, result)),
             "stability": store.rows_table("stability", stab),
             "robustness": store.rows_table("robustness", rob)}
-
-
-def holding(seen: Perceived, tips: tuple[Design, Design], params: StabilityParams,
-            seed: int) -> Holding:
-    """The stability model's rest pose as the planner's accept test: on the object's mesh, or
-    on a perceived object's points (observed, and the unseen surface's samples) about their
-    observed centroid (a carved solid's own centre of mass lies in the space it may hold)."""
-    if seen.observed is None:
-        return Holding(seen.solid, *tips, params, seed)
-    return Holding.of_cloud(seen.observed.area_cloud, seen.observed.cloud.points.mean(axis=0),
-                            *tips, params)
 
 
 def judged_on_truth(seen: Perceived, result: Any, tips: tuple[Design, Design],

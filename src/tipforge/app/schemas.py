@@ -146,6 +146,10 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("truth_collision_free", pa.bool_(), True),
         ("truth_clearance", pa.float64(), True),
         ("truth_shift_mm", pa.float64(), True),
+        ("holds_n", pa.float64(), True),
+        ("best_fit_rms_mm", pa.float64(), True),
+        ("best_fit_holds_n", pa.float64(), True),
+        ("best_fit_com_distance", pa.float64(), True),
         doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
             "(no candidate passed the feasibility tests and the gripper's check), 'too large' "
             "(a convex object wider in every direction than the gripper opens: not planned), "
@@ -165,7 +169,13 @@ SCHEMAS: dict[str, pa.Schema] = {
             "partial scan); the truth_ columns judge the grasp on the object's true mesh where "
             "one is known (a mesh's plan repeats its own figures): whether both closing "
             "fingers met it (truth_touched), the RMS residual there, the gripper's check "
-            "against it and its clearance (m), and how far the contacts moved onto it (mm).",
+            "against it and its clearance (m), and how far the contacts moved onto it (mm); "
+            "holds_n is what the realistic planner chose the grasp by (the pull model's least "
+            "break force over the six directions, N, capped at the dynamometer's 30 N; 0 where "
+            "it has no rest pose; null in the paper's mode, which chooses by eq. 12 alone), "
+            "and the best_fit_ columns describe the executable grasp of least objective (the "
+            "returned one where the plan chose by fit): its RMS residual (mm, the paper's "
+            "Fig 11), its holding score and its centre-of-mass distance (m).",
     ),
     "stability": _schema(
         ("object", pa.string(), False),
@@ -238,10 +248,10 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("covered", pa.bool_(), False),
         ("reason", pa.string(), False),
         doc="Which pair covers which object (tipforge.coverage): its plan feasible, free of "
-            "the gripper, held at rest and resisting load_n (N) in every paper direction; "
-            "mass_kg and where it came from (catalog, volume, hull volume; fixed: a given "
+            "the gripper, held at rest and resisting load_n (N) in every pull direction "
+            "(all six: ±X^F, ±Y^F, ±Z^F); mass_kg and where it came from (catalog, volume, hull volume; fixed: a given "
             "load; no load: why the object has none), the least break force over the "
-            "paper directions (N), the margin least_break_n / load_n, and why a pair does "
+            "six directions (N), the margin least_break_n / load_n, and why a pair does "
             "not cover (empty where it does).",
     ),
     "recommendation": _schema(
@@ -309,7 +319,8 @@ ADDED_COLUMNS = {
     "fingertips": ("lsq_objective", "starts", "start_spread"),
     "design_residuals": ("surface",),
     "plans": ("benchmark", "perception", "truth_touched", "truth_rms_mm",
-              "truth_collision_free", "truth_clearance", "truth_shift_mm"),
+              "truth_collision_free", "truth_clearance", "truth_shift_mm", "holds_n",
+              "best_fit_rms_mm", "best_fit_holds_n", "best_fit_com_distance"),
     "plan_points": ("benchmark",),
     "stability": ("equilibrium", "squeeze", "settled_mm", "settled_deg", "turn_deg",
                   "benchmark"),

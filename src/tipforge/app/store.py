@@ -333,6 +333,11 @@ def plan_row(obj: str, pair: str, tip_a: str, tip_b: str, plan: Any, seed: int,
     row["rms_mm"] = None if best is None else rms_mm(best.cost, fingers=2)
     for k in ("c1", "c2", "n1", "n2", "pointing", "centre"):
         row[k] = None if best is None else vec(getattr(best, k))
+    fit = None if plan is None else plan.best_fit
+    row["holds_n"] = None if best is None else num(best.holds)
+    row["best_fit_rms_mm"] = None if fit is None else rms_mm(fit.cost, fingers=2)
+    row["best_fit_holds_n"] = None if fit is None else num(fit.holds)
+    row["best_fit_com_distance"] = None if fit is None else float(fit.com_distance)
     row["swapped"] = None if best is None else bool(best.swapped)
     row["collision_free"] = None if best is None or best.collision_free is None else bool(
         best.collision_free)
