@@ -29,9 +29,13 @@ def print_run(run_dir: Path, design: bool = True) -> None:
         rms = ("-" if r["median_rms_mm"] is None
                else f"{r['median_rms_mm']:.3f} mm (mean {r['mean_rms_mm']:.3f})")
         force = ("-" if r["median_break_force_n"] is None
-                 else f"{r['median_break_force_n']:.1f} N (mean {r['mean_break_force_n']:.1f})")
-        typer.echo(f"  {r['pair']:<10} median planner residual {rms}, median break force "
-                   f"{force}")
+                 else f"{r['median_break_force_n']:.1f} N (mean {r['mean_break_force_n']:.1f}; "
+                      f"paper's four directions {r['median_paper_break_force_n']:.1f})")
+        fit = ("" if r["median_best_fit_rms_mm"] is None or r["median_rms_mm"] is None
+               or abs(r["median_best_fit_rms_mm"] - r["median_rms_mm"]) < 5e-4
+               else f" (best fit {r['median_best_fit_rms_mm']:.3f})")
+        typer.echo(f"  {r['pair']:<10} median planner residual {rms}{fit}, median least break "
+                   f"force {force}")
     for line in stability_summary(view):
         typer.echo(f"  {line}")
     for line in recommendation_lines(view):

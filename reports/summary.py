@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from tipforge.app.runview import RunView
-from tipforge.stability import PAPER_DIRECTIONS
+from tipforge.defaults import DYNAMOMETER_LIMIT, forces_tie
+from tipforge.stability import DIRECTIONS, PAPER_DIRECTIONS
 
 
 def paper_break_force(stab: Any) -> Any:
@@ -19,13 +20,43 @@ def paper_break_force(stab: Any) -> Any:
     return paper.groupby(["object", "pair"]).break_force.min().unstack()
 
 
-def robustness_verdicts(rob: Any, pair: str, flat: str = "flat-flat") -> dict[str, str]:
-    """Per object, whether ``pair`` is more robust than ``flat`` by the exact McNemar test on
-    their paired per-sample outcomes (holding the load or not, the same perturbations):
-    "better", "worse", "no significant difference" or "tie" (the outcomes agree on every
-    sample). Objects where either pair has no grasp, or a run recorded no samples, are left
-    out."""
-    from tipforge.robustness import mcnemar
+def least_break_force(stab: Any) -> Any:
+    """What a grasp holds, as the realistic planner chooses by it: the minimum break force
+    over all six directions (the paper's four and the pointing ±Y^F, along which gravity pulls
+    in a top-down pick), per (object, pair) as :func:`paper_break_force`."""
+    pulled = stab[stab.direction.isin(DIRECTIONS)]
+    return pulled.groupby(["object", "pair"]).break_force.min().unstack()
+
+
+def verdict_counts(designed: Any, flat: Any, *, rel: float | None = None) -> tuple[int, int,
+                                                                                      int]:
+    """(wins, ties, losses) of ``designed`` against ``flat`` forces (N, paired Series),
+    compared capped at the dynamometer's 30 N; a tie is within max(1 N, 10 % of the larger)
+    (``defaults.forces_tie``), or within max(1 N, ``rel`` of the larger) where given (the
+    5 % and 20 % bands printed beside, to show how much the band decides)."""
+    wins = ties = losses = 0
+    for a, b in zip(np.minimum(designed, DYNAMOMETER_LIMIT), np.minimum(flat, DYNAMOMETER_LIMIT),
+                    strict=True):
+        tie = (forces_tie(float(a), float(b)) if rel is None
+               else abs(a - b) <= max(1.0, rel * max(a, b)))
+        if tie:
+            ties += 1
+        elif a > b:
+            wins += 1
+        else:
+            losses += 1
+    return wins, ties, losses
+
+
+def robustness_verdicts(rob: Any, pair: str, flat: str = "flat-flat", *,
+                        test: str = "mcnemar") -> dict[str, str]:
+    """Per object, whether ``pair`` is more robust than ``flat`` by a paired test over the
+    same perturbations: the exact McNemar test on the per-sample outcomes (holding the load
+    or not; ``test="mcnemar"``) or the Wilcoxon signed-rank test on the per-sample least
+    break forces (``test="wilcoxon"``, which a light object's load does not saturate):
+    "better", "worse", "no significant difference" or "tie" (every sample agrees). Objects
+    where either pair has no grasp, or a run recorded no samples, are left out."""
+    from tipforge.robustness import mcnemar, wilcoxon
 
     out: dict[str, str] = {}
     if "forces" not in rob:
@@ -38,34 +69,44 @@ def robustness_verdicts(rob: Any, pair: str, flat: str = "flat-flat") -> dict[st
         fa, fb = a.forces, b.forces
         if fa is None or fb is None or len(fa) != len(fb) or not len(fa):
             continue
-        out[obj] = mcnemar(np.asarray(fa) >= a.pull, np.asarray(fb) >= b.pull).verdict
+        if test == "wilcoxon":
+            out[obj] = wilcoxon(np.minimum(fa, a.pull), np.minimum(fb, b.pull)).verdict
+        else:
+            out[obj] = mcnemar(np.asarray(fa) >= a.pull, np.asarray(fb) >= b.pull).verdict
     return out
 
 
 def stability_wins(view: RunView) -> list[dict[str, Any]]:
-    """The paper's comparison per designed pair: on how many objects it beats the flat pair in
-    break force (min over the paper's four directions) and in robustness, decided by the exact
-    McNemar test at 5 % on the paired per-sample outcomes (:func:`robustness_verdicts`): wins,
-    losses, no significant difference, and ties (identical outcomes) each counted. Only
-    objects where both pairs have a grasp count."""
+    """The comparison per designed pair against the flat pair, on objects where both have a
+    grasp: by break force (the least over the six directions, capped at 30 N; wins, ties
+    within the verdict's band, losses: :func:`verdict_counts`, with the paper's four
+    directions' wins beside) and by robustness, each paired test's wins, losses, no
+    significant difference and ties (:func:`robustness_verdicts`: McNemar and Wilcoxon)."""
     stab = view.table("stability").to_pandas()
     rob = view.table("robustness").to_pandas()
     if stab.empty:
         return []
-    force = paper_break_force(stab)
+    force, paper = least_break_force(stab), paper_break_force(stab)
     if "flat-flat" not in force.columns:
         return []
     rows = []
     for pair in [p for p in force.columns if p != "flat-flat"]:
         both = force[[pair, "flat-flat"]].dropna()
-        verdicts = list(robustness_verdicts(rob, pair).values())
-        rows.append({"pair": pair, "objects": len(both),
-                     "break_force_wins": int((both[pair] > both["flat-flat"]).sum()),
-                     "robustness_objects": len(verdicts),
-                     "robustness_wins": verdicts.count("better"),
-                     "robustness_losses": verdicts.count("worse"),
-                     "robustness_no_difference": verdicts.count("no significant difference"),
-                     "robustness_ties": verdicts.count("tie")})
+        both_paper = paper[[pair, "flat-flat"]].dropna()
+        wins, ties, losses = verdict_counts(both[pair], both["flat-flat"])
+        row = {"pair": pair, "objects": len(both), "break_force_wins": wins,
+               "break_force_ties": ties, "break_force_losses": losses,
+               "paper_break_force_wins": verdict_counts(both_paper[pair],
+                                                        both_paper["flat-flat"])[0]}
+        for test in ("mcnemar", "wilcoxon"):
+            verdicts = list(robustness_verdicts(rob, pair, test=test).values())
+            prefix = "robustness" if test == "mcnemar" else "wilcoxon"
+            row.update({f"{prefix}_objects": len(verdicts),
+                        f"{prefix}_wins": verdicts.count("better"),
+                        f"{prefix}_losses": verdicts.count("worse"),
+                        f"{prefix}_no_difference": verdicts.count("no significant difference"),
+                        f"{prefix}_ties": verdicts.count("tie")})
+        rows.append(row)
     return rows
 
 
@@ -73,12 +114,20 @@ def stability_summary(view: RunView) -> list[str]:
     """:func:`stability_wins` in words."""
     if view.table("stability").num_rows == 0:
         return ["stability: no feasible grasp to test"]
-    lines = [f"{r['pair']} beats flat-flat: break force on {r['break_force_wins']}/"
-             f"{r['objects']} objects, robustness on {r['robustness_wins']}/"
-             f"{r['robustness_objects']} (paired McNemar test at 5 %: "
-             f"{r['robustness_losses']} worse, {r['robustness_no_difference']} no significant "
-             f"difference, {r['robustness_ties']} ties)"
-             for r in stability_wins(view)]
+    lines = []
+    for r in stability_wins(view):
+        lines.append(
+            f"{r['pair']} against flat-flat: break force (least of six directions, tie within "
+            f"max(1 N, 10 %)) {r['break_force_wins']} wins, {r['break_force_ties']} ties, "
+            f"{r['break_force_losses']} losses of {r['objects']} objects (paper's four "
+            f"directions: {r['paper_break_force_wins']} wins)")
+        lines.append(
+            f"  robustness at the object's load, paired over the same perturbations: McNemar "
+            f"{r['robustness_wins']} better, {r['robustness_losses']} worse, "
+            f"{r['robustness_no_difference']} no significant difference, "
+            f"{r['robustness_ties']} ties; Wilcoxon {r['wilcoxon_wins']} better, "
+            f"{r['wilcoxon_losses']} worse, {r['wilcoxon_no_difference']} no significant "
+            f"difference, {r['wilcoxon_ties']} ties")
     lines = lines or ["stability: no designed pair to compare with the flat pair"]
     unheld = not_in_equilibrium(view)
     if unheld:
@@ -118,12 +167,15 @@ def evaluation_summary(view: RunView) -> dict[str, Any]:
     """Counts of the run's plans, the first failure and per-pair figures (for artifacts)."""
     plans = view.table("plans").to_pandas()
     stab = view.table("stability").to_pandas()
-    force = paper_break_force(stab) if not stab.empty else None
+    force = least_break_force(stab) if not stab.empty else None
+    paper = paper_break_force(stab) if not stab.empty else None
     failed = plans[plans.status.isin(FAILED_STATUSES)]
     rows = []
     for pair, group in plans.groupby("pair", sort=False):
         ok = group[group.status == "ok"]
         f = (force[pair].dropna() if force is not None and pair in force.columns else None)
+        fp = (paper[pair].dropna() if paper is not None and pair in paper.columns else None)
+        fit = ok.best_fit_rms_mm.dropna() if "best_fit_rms_mm" in ok else ok.rms_mm[:0]
         rows.append({
             "pair": pair, "plans": len(group), "feasible": len(ok),
             "failed": int(group.status.isin(FAILED_STATUSES).sum()),
@@ -133,6 +185,9 @@ def evaluation_summary(view: RunView) -> dict[str, Any]:
                                      if f is not None and len(f) else None),
             "mean_break_force_n": (round(float(f.mean()), 2)
                                    if f is not None and len(f) else None),
+            "median_paper_break_force_n": (round(float(fp.median()), 2)
+                                           if fp is not None and len(fp) else None),
+            "median_best_fit_rms_mm": round(float(fit.median()), 4) if len(fit) else None,
         })
     return {
         "plans": len(plans), "feasible": int((plans.status == "ok").sum()),
@@ -178,8 +233,8 @@ def recommendation_lines(view: RunView) -> list[str]:
     rows = [r for r in view.table("recommendation").to_pylist() if r["asked"]]
     if not rows:
         return []
-    lines = [f"every grasp must hold {rows[0]['load_rule']} in every paper direction "
-             f"({', '.join(PAPER_DIRECTIONS)})"]
+    lines = [f"every grasp must hold {rows[0]['load_rule']} in every direction "
+             f"({', '.join(DIRECTIONS)})"]
     for question in ("mounts", "prints"):
         exact = next((r for r in rows if r["question"] == question and r["method"] == "exact"),
                      None)

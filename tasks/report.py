@@ -52,12 +52,14 @@ def evaluation_summary(run_dir: Path) -> dict[str, Any]:
     name = Path(run_dir).name
     create_table_artifact(key="residual-summary", table=result["pairs"], description=(
         f"Planner residuals of {name} per fingertip pair (RMS height error per finger, mm, "
-        f"median and mean) and break force (min over ±X, ±Z, N)"))
+        f"median and mean, and the best-fitting executable grasp's) and break force (N: the "
+        f"least over the six directions, median and mean, and over the paper's ±X, ±Z)"))
     wins = stability_wins(view)
     if wins:
         create_table_artifact(key="stability-summary", table=wins, description=(
-            f"Designed pairs against the flat pair in {name}: objects on which each beats it "
-            f"in break force and in robustness"))
+            f"Designed pairs against the flat pair in {name}: wins, ties (within max(1 N, "
+            f"10 %)) and losses in break force, and robustness at the object's load by the "
+            f"McNemar and Wilcoxon paired tests"))
     return result
 
 

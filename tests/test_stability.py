@@ -130,6 +130,14 @@ def test_robustness_is_paired_and_seeded(designs):
     assert np.array_equal(a.forces, b.forces)
     assert 0 <= a.success <= 1 and a.p5_force <= a.mean_force
     assert a.mean_force > f.mean_force  # the groove holds better under the same errors
+    # at an object's light load each pull stops once it holds it (a lower bound past it):
+    # below the load the forces are the full pulls', and the same samples hold it
+    light = robustness(BAR, EDGE_GRASP, FLAT, FLAT, samples=12, rng=5, pull=2.0)
+    below = f.forces < 2.0
+    assert light.pull == 2.0 and below.any() and (~below).any()
+    assert np.allclose(light.forces[below], f.forces[below], rtol=1e-9, atol=1e-9)
+    assert np.all(light.forces[~below] >= 2.0) and np.all(light.forces <= f.forces + 1e-9)
+    assert light.success == pytest.approx(np.mean(f.forces >= 2.0))
     p1, p2 = perturbations(5, 5), perturbations(5, 5)
     assert all(np.array_equal(x[0], y[0]) and x[2] == y[2] for x, y in zip(p1, p2, strict=True))
 
@@ -314,6 +322,36 @@ def test_mcnemar_against_its_closed_form():
     c = np.array([True, False] * 5)  # 5 vs 5 discordant
     assert mcnemar(c, ~c).verdict == "no significant difference"
     assert mcnemar(c, ~c).p_value == pytest.approx(1.0)
+
+
+def test_wilcoxon_against_its_closed_form_and_where_mcnemar_saturates():
+    """The exact signed-rank p-value by brute force over the 2ⁿ sign patterns; equal forces
+    carry no sign; two pairs that both hold a light load on every sample tie under McNemar
+    while the forces below the cap still tell them apart."""
+    from itertools import product
+
+    from tipforge.robustness import mcnemar, wilcoxon
+
+    a = np.array([3.0, 2.5, 2.0, 1.0, 4.0, 2.0, 2.2, 3.3])
+    b = np.array([1.0, 2.0, 2.0, 1.6, 0.5, 1.0, 2.0, 1.2])
+    d = (a - b)[a != b]
+    ranks = np.argsort(np.argsort(np.abs(d))) + 1.0  # no ties among |d| here
+    w = ranks[d > 0].sum()
+    total = ranks.sum()
+    sums = [sum(r for r, s in zip(ranks, signs, strict=True) if s)
+            for signs in product((0, 1), repeat=len(d))]
+    extreme = min(w, total - w)
+    p = 2 * np.mean([s <= extreme for s in sums])
+    r = wilcoxon(a, b)
+    assert (r.only_a, r.only_b) == (6, 1) and r.p_value == pytest.approx(min(1.0, p))
+    assert wilcoxon(a, a).verdict == "tie"
+    # every sample holds a 2 N load with either pair: McNemar cannot tell; Wilcoxon can
+    load = 2.0
+    strong_f = np.linspace(2.5, 6.0, 12)
+    weak_f = np.linspace(2.1, 2.4, 12)
+    assert mcnemar(strong_f >= load, weak_f >= load).verdict == "tie"
+    assert wilcoxon(strong_f, weak_f).verdict == "better"
+    assert wilcoxon(weak_f, strong_f).verdict == "worse"
 
 
 # --- the pads face each other: each finger's frame is its closing axis --------------------------

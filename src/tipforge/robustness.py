@@ -3,11 +3,16 @@ and the paired test that says whether one fingertip pair is more robust than ano
 
 Each sample moves the gripper relative to the object (a translation and a small rotation) and
 draws a friction coefficient; the perturbed grasp is closed, settled and pulled in the paper's
-four directions by the pull-test model (:mod:`tipforge.stability`); the sample succeeds when it
-holds the stated load (the paper's 30 N dynamometer limit by default) in every one. The same
+six directions by the pull-test model (:mod:`tipforge.stability`: the paper's four and the
+pointing, ±Y^F, along which gravity pulls in a top-down pick); the sample succeeds when it holds
+the stated load in every one (the evaluate stage states the object's: its weight × the safety
+factor, as the recommendation; the default here is the paper's 30 N dynamometer limit). The same
 seed gives the same perturbations, so two fingertip pairs on one object meet identical errors:
 their outcomes are paired, and "designed beats flat" is decided by an exact McNemar test on the
-discordant pairs (samples where exactly one of the two holds), not by comparing two proportions.
+discordant pairs (samples where exactly one of the two holds), not by comparing two
+proportions; beside it, a Wilcoxon signed-rank test on the paired per-sample least break forces
+(capped at the load), which still separates two pairs when both hold a light object's load on
+almost every sample.
 """
 
 from __future__ import annotations
@@ -29,7 +34,6 @@ from tipforge.fingertip import DEFAULT_RESOLUTION, Design
 from tipforge.frames import random_rotation, rotation_about
 from tipforge.sampling import PointCloud, centre_of_mass, sample_surface
 from tipforge.stability import (
-    PAPER_ROWS,
     GraspSpec,
     StabilityParams,
     as_grasp,
@@ -58,7 +62,8 @@ SIGNIFICANCE = 0.05
 @dataclass(frozen=True)
 class Robustness:
     """Monte Carlo over positioning error and friction (paired by seed across pairs):
-    ``forces`` per sample the least break force over the paper's directions (N)."""
+    ``forces`` per sample the least break force over the six directions (N; a pull that
+    holds ``pull`` stops there)."""
 
     success: float
     mean_force: float
@@ -125,6 +130,32 @@ def mcnemar(a: ArrayLike, b: ArrayLike, significance: float = SIGNIFICANCE) -> P
     return Paired(only_a=only_a, only_b=only_b, p_value=p, verdict=verdict)
 
 
+def wilcoxon(a: ArrayLike, b: ArrayLike, significance: float = SIGNIFICANCE) -> Paired:
+    """Wilcoxon signed-rank test (F. Wilcoxon, Biometrics Bulletin 1, 80-83, 1945) of two
+    pairs' per-sample least break forces on the same samples, two-sided (scipy's exact
+    distribution where it applies, the normal approximation with tie correction past it):
+    ``only_a``/``only_b`` count the samples where A's/B's force is the greater, samples of
+    equal force (both at the load, both 0) carry no sign and are dropped (Wilcoxon's own
+    rule); the verdict as :func:`mcnemar`'s ("tie": every sample equal)."""
+    from scipy.stats import wilcoxon as signed_rank
+
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.shape != y.shape:
+        raise TipforgeError(f"wilcoxon: expected paired forces of one shape, got {x.shape} "
+                            f"and {y.shape}")
+    d = x - y
+    only_a, only_b = int(np.sum(d > 0)), int(np.sum(d < 0))
+    if only_a + only_b == 0:
+        return Paired(only_a=0, only_b=0, p_value=1.0, verdict="tie")
+    p = float(signed_rank(d[d != 0]).pvalue)
+    if p >= significance:
+        verdict = "no significant difference"
+    else:
+        verdict = "better" if np.median(d[d != 0]) > 0 or (
+            np.median(d[d != 0]) == 0 and only_a > only_b) else "worse"
+    return Paired(only_a=only_a, only_b=only_b, p_value=p, verdict=verdict)
+
+
 def perturbations(samples: int, rng: np.random.Generator | int | None,
                   sigma_translation: float = SIGMA_TRANSLATION,
                   sigma_rotation: float = SIGMA_ROTATION,
@@ -173,14 +204,14 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
                rng: np.random.Generator | int | None = None,
                pull: float = DYNAMOMETER_LIMIT, com: Any = None) -> Robustness:
     """Monte Carlo over positioning error and friction (module doc): the probability that the
-    perturbed grasp resists ``pull`` newtons in every paper direction, with its Wilson interval,
-    the mean and 5th percentile of the least break force, each sample's force (paired across
-    pairs) and the residual γ of its perturbed contacts. A pull that holds ``pull`` stops there,
-    so a sample's force at or above the load is a lower bound of its break force (what a
+    perturbed grasp resists ``pull`` newtons in every one of the six directions, with its Wilson
+    interval, the mean and 5th percentile of the least break force, each sample's force (paired
+    across pairs) and the residual γ of its perturbed contacts. A pull that holds ``pull`` stops
+    there, so a sample's force at or above the load is a lower bound of its break force (what a
     dynamometer that stops at the load reads). The default load is the paper's dynamometer
-    limit, 30 N: far enough above what a flat pair holds by friction alone (2 μ F = 20 N) that
-    the comparison with flat is decided by the outcomes, not by ties. Every sample's grasp is
-    settled and pulled in one batch (:class:`tipforge.equilibrium.Holds`)."""
+    limit, 30 N; the evaluate stage states the object's own (its weight × the safety factor).
+    Every sample's grasp is settled and pulled in one batch
+    (:class:`tipforge.equilibrium.Holds`)."""
     params = params or StabilityParams()
     g = as_grasp(grasp)
     seed = None if rng is None or isinstance(rng, np.random.Generator) else int(rng)
@@ -195,13 +226,13 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     for i, moved in enumerate(_perturbed(g, perturbations(samples, gen))):
         try:
             held.append(hold(cloud, moved[0], tip_a, tip_b, params, None, centre_of_mass_,
-                             moved[1], directions=_paper_axes(moved[0])))
+                             moved[1]))
             which.append(i)
         except TipforgeError:  # the pointing turned parallel to a normal, a pad off the object
             continue
     forces, resid = np.zeros(int(samples)), np.full(int(samples), np.nan)
     if held:
-        dirs = np.stack([pull_directions(h)[list(PAPER_ROWS)] for h in held])
+        dirs = np.stack([pull_directions(h) for h in held])
         f, _, _ = break_forces(Holds(held), dirs, params, hold_at=pull)
         forces[which] = f.min(axis=1)
         resid[which] = [_residual(h, targets, on1) for h in held]
@@ -221,12 +252,3 @@ def _perturbed(g: GraspSpec, samples: list[tuple[FloatArray, FloatArray, float]]
                        c2=rot @ (g.c2 - centre) + centre + shift, n1=rot @ g.n1,
                        n2=rot @ g.n2, pointing=rot @ g.pointing, swapped=g.swapped), mu)
             for rot, shift, mu in samples]
-
-
-def _paper_axes(g: GraspSpec) -> FloatArray:
-    """(2, 3) X^F and Z^F of the first finger: the paper's pulls, for the rasters' size."""
-    from tipforge.frames import finger_frames
-
-    f = finger_frames(g.c1, g.c2, g.pointing)[0]
-    return np.stack([f[:, 0], f[:, 2]])
-

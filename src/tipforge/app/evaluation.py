@@ -187,7 +187,8 @@ def plan_pair(seen: Perceived, too_large: str, designs: Mapping[str, Design],
     rob: list[dict[str, Any]] = []
     scored, mesh = scored_on(seen, result, judged)
     if result.feasible and scored is not None:
-        stab, rob = score_grasp(mesh, scored, *tips, obj.name, name, params, seed)
+        stab, rob = score_grasp(mesh, scored, *tips, obj.name, name, params, seed,
+                                load=robustness_load(obj, seen))
     return {"plans": store.rows_table("plans", [row]),
             "plan_points": store.rows_table("plan_points",
                                             store.plan_points_rows(obj.name, name, result)),
@@ -280,12 +281,34 @@ def _unplanned_tables(obj: CatalogObject, pair: tuple[str, str], params: Evaluat
 
 
 
+def robustness_load(obj: CatalogObject, seen: Perceived) -> float:
+    """The load (N) a robustness sample must hold in every direction: the object's, as the
+    recommendation defines it (:func:`tipforge.coverage.object_load` under the default
+    :class:`~tipforge.coverage.LoadRule`: the weight × ``defaults.LOAD_SAFETY_FACTOR``, the
+    mass from the catalog or the volume's), weighed on the same mesh the recommendation
+    weighs (the true one; a cloud file's Poisson surface). An object that cannot be weighed
+    is pulled to the paper's dynamometer limit instead (the ``pull`` column says which)."""
+    from tipforge.coverage import LoadRule, object_load
+    from tipforge.perception import object_mesh
+
+    rule = LoadRule()
+    try:
+        if obj.mass is not None:
+            return float(object_load(obj, rule).load or DYNAMOMETER_LIMIT)
+        mesh = seen.truth if seen.truth is not None else (
+            seen.solid if seen.observed is None else object_mesh(obj))
+        return float(object_load(obj, rule, mesh).load or DYNAMOMETER_LIMIT)
+    except TipforgeError:  # the plan's own figures stand; the recommendation says why
+        return DYNAMOMETER_LIMIT
+
+
 def score_grasp(mesh: Any, result: Any, tip_a: Design, tip_b: Design, obj: str, pair: str,
-                params: EvaluateParams, seed: int) -> tuple[list[dict[str, Any]],
-                                                            list[dict[str, Any]]]:
-    """Pull test and robustness of a planned grasp → ``stability`` and ``robustness`` rows.
-    The robustness seed depends on the object only, so every pair on an object meets the same
-    perturbations (a paired comparison)."""
+                params: EvaluateParams, seed: int, *, load: float = DYNAMOMETER_LIMIT
+                ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Pull test and robustness of a planned grasp → ``stability`` and ``robustness`` rows;
+    each robustness sample pulled to ``load`` (N, the object's: :func:`robustness_load`) in
+    all six directions. The robustness seed depends on the object only, so every pair on an
+    object meets the same perturbations (a paired comparison)."""
     sp = params.stability
     test = pull_test(mesh, result, tip_a, tip_b, sp, rng=seed)
     turns = test.turn_at_break or {}
@@ -297,7 +320,7 @@ def score_grasp(mesh: Any, result: Any, tip_a: Design, tip_b: Design, obj: str, 
             for d, f in test.force.items()]
     rseed = int(object_seed(params.seed + 1, obj).integers(2**31))
     r = robustness(mesh, result, tip_a, tip_b, sp, samples=params.robustness_samples,
-                   rng=rseed)
+                   rng=rseed, pull=load)
     rob = [{"object": obj, "pair": pair, "success": r.success,
             "success_low": r.success_interval[0], "success_high": r.success_interval[1],
             "mean_force": r.mean_force,

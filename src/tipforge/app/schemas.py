@@ -214,11 +214,14 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("forces", pa.list_(pa.float64()), True),
         ("benchmark", pa.string(), True),
         doc="Monte Carlo over positioning error and friction: probability of resisting the "
-            "stated pull (N; default the paper's 30 N) in every paper direction with its 95 % "
+            "stated pull (N, the column pull: the object's load, its weight × the safety "
+            "factor as the recommendation's; an object that cannot be weighed, and runs made "
+            "before it, the paper's 30 N) in every one of the six directions with its 95 % "
             "Wilson interval (success_low, success_high), mean and 5th percentile of the minimum "
             "break force (N; a pull that holds the load stops there), mean RMS height error "
             "√(γ/2) of the perturbed contacts (mm), and each sample's least break force "
-            "(forces, N: the paired outcomes of the McNemar test against flat); the same seed "
+            "(forces, N: the paired outcomes of the McNemar and Wilcoxon tests against flat); "
+            "the same seed "
             "per object for every pair (paired).",
     ),
     "physics_check": _schema(
@@ -249,10 +252,10 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("reason", pa.string(), False),
         doc="Which pair covers which object (tipforge.coverage): its plan feasible, free of "
             "the gripper, held at rest and resisting load_n (N) in every pull direction "
-            "(all six: ±X^F, ±Y^F, ±Z^F); mass_kg and where it came from (catalog, volume, hull volume; fixed: a given "
-            "load; no load: why the object has none), the least break force over the "
-            "six directions (N), the margin least_break_n / load_n, and why a pair does "
-            "not cover (empty where it does).",
+            "(all six: ±X^F, ±Y^F, ±Z^F); mass_kg and where it came from (catalog, volume, "
+            "hull volume; fixed: a given load; no load: why the object has none), the least "
+            "break force over the six directions (N), the margin least_break_n / load_n, "
+            "and why a pair does not cover (empty where it does).",
     ),
     "recommendation": _schema(
         ("question", pa.string(), False),
