@@ -73,6 +73,26 @@ def print_agreement(figures: dict[str, Any]) -> None:
         typer.echo(f"  {d}: Spearman {rho} over {v['plans']} plans, median MuJoCo / model "
                    f"{fmt_ratio(v['median_ratio'])}")
     typer.echo(f"  designed beats flat, both models agree: {figures['beats_flat_agree']}")
+    for line in choice_lines(figures.get("choice")):
+        typer.echo(f"  {line}")
+
+
+def choice_lines(choice: dict[str, Any] | None) -> list[str]:
+    """The physics check of the choice by holding in words (:func:`tipforge.physics.
+    choice_check`): on how many plans MuJoCo finds the chosen grasp holds at least as much as
+    the best-fitting one, the verdict on the default's choice, and each exception."""
+    if not choice or not choice["plans"]:
+        return []
+    verdict = ("confirmed" if choice["confirmed"]
+               else "UNCONFIRMED: MuJoCo does not find the grasps chosen by holding hold at "
+                    "least as much on 80 % of the plans")
+    lines = [f"choice by holding, checked in MuJoCo: the chosen grasp holds at least as much "
+             f"as the best fit (within the tie band) on {choice['confirmed_plans']}/"
+             f"{choice['plans']} plans: {verdict}"]
+    lines += [f"  {e['object']} × {e['pair']}: MuJoCo {e['mujoco_chosen']:.1f} N chosen "
+              f"against {e['mujoco_best_fit']:.1f} N best fit (model {e['model_chosen']:.1f} "
+              f"against {e['model_best_fit']:.1f} N)" for e in choice["exceptions"]]
+    return lines
 
 
 def fmt_ratio(v: float | None) -> str:

@@ -70,7 +70,10 @@ def robustness_verdicts(rob: Any, pair: str, flat: str = "flat-flat", *,
         if fa is None or fb is None or len(fa) != len(fb) or not len(fa):
             continue
         if test == "wilcoxon":
-            out[obj] = wilcoxon(np.minimum(fa, a.pull), np.minimum(fb, b.pull)).verdict
+            # compared as far as the pulls went (the dynamometer's 30 N; past the stop a
+            # force is a lower bound, overshoot by a step)
+            cap = max(DYNAMOMETER_LIMIT, float(a.pull), float(b.pull))
+            out[obj] = wilcoxon(np.minimum(fa, cap), np.minimum(fb, cap)).verdict
         else:
             out[obj] = mcnemar(np.asarray(fa) >= a.pull, np.asarray(fb) >= b.pull).verdict
     return out
@@ -213,10 +216,13 @@ def design_summary(view: RunView) -> list[dict[str, Any]]:
 
 
 def physics_agreement(view: RunView) -> dict[str, Any]:
-    """:func:`tipforge.physics.agreement` over the run's ``physics_check`` table."""
-    from tipforge.physics import agreement
+    """:func:`tipforge.physics.agreement` over the run's ``physics_check`` table, and under
+    ``choice`` whether MuJoCo confirms the choice by holding
+    (:func:`tipforge.physics.choice_check`)."""
+    from tipforge.physics import agreement, choice_check
 
-    return agreement(view.table("physics_check").to_pandas())
+    rows = view.table("physics_check").to_pandas()
+    return {**agreement(rows), "choice": choice_check(rows)}
 
 
 def _names(names: Any, limit: int = 8) -> str:

@@ -233,3 +233,53 @@ def test_a_groove_on_a_chord_that_misses_the_cylinders_axis_centres_it_in_mujoco
     sim = physics.simulate_pull(cyl, off, tip, tip, params, directions=("+Y",))
     assert sim.equilibrium
     assert sim.force["+Y"] == pytest.approx(closed, rel=0.10)
+
+
+def test_the_grasp_tipforge_plan_chooses_on_a_box_holds_the_closed_forms_in_mujoco():
+    """Flat 20 × 30 mm pads on a 50 × 70 × 120 mm box with Baxter's gripper, planned by the
+    public tipforge.plan (the choice by holding; the model's side is
+    tests/test_grasp_planning.py) on the pipeline's odd grid of 9: MuJoCo holds 2 μ F along
+    the faces and 2 F along the closing axis within the verdict's tie band, so the choice does
+    not rest on the model. (On the default even grid of 16 the chord is 1.5° off the faces'
+    normal: the model turns the box flush and holds 19.1 N, MuJoCo's friction keeps it on a
+    pad's edge at 8.8 N; a disagreement of the two models, not of the choice.)"""
+    import tipforge
+    from tipforge.defaults import forces_tie
+    from tipforge.fingertip import TipShape, flat
+    from tipforge.planner import PlannerParams
+
+    pad = flat(TipShape(width=0.02, length=0.03, depth=0.02))
+    box = trimesh.creation.box(extents=[0.05, 0.07, 0.12])
+    r = tipforge.plan(box, pad, pad, PlannerParams(iterations=9), rng=0)
+    assert r.feasible and r.best.com_distance < 0.002
+    params = StabilityParams()
+    sim = physics.simulate_pull(box, r.best, pad, pad, params, directions=("+X", "-Y", "+Z"))
+    assert sim.equilibrium
+    for d in ("+X", "-Y"):
+        assert forces_tie(sim.force[d], 2 * params.mu * params.grip_force), (d, sim.force)
+    assert forces_tie(sim.force["+Z"], 2 * params.grip_force), sim.force
+
+
+def test_choice_check_counts_where_mujoco_confirms_the_choice_by_holding():
+    """choice_check on hand-made rows: the least over the directions both grasps were
+    pulled in, capped at 30 N, ties within max(1 N, 10 %) count as confirmed, and the 80 %
+    rule."""
+    import pandas as pd
+
+    def rows(obj, chosen, fit):
+        out = []
+        for grasp, forces in (("chosen", chosen), ("best fit", fit)):
+            out += [{"object": obj, "pair": "I-I", "direction": d, "model_force": f,
+                     "mujoco_force": f, "grasp": grasp}
+                    for d, f in zip(("+X", "-X", "+Y"), forces, strict=True)]
+        return out
+
+    frame = pd.DataFrame(rows("a", (9.0, 12.0, 10.0), (5.0, 20.0, 20.0))  # 9 > 5
+                         + rows("b", (4.0, 4.5, 4.2), (4.8, 5.0, 5.0))  # 4 vs 4.8: a tie
+                         + rows("c", (31.0, 40.0, 35.0), (30.0, 30.0, 32.0))  # both capped
+                         + rows("d", (2.0, 2.0, 2.0), (9.0, 9.0, 9.0)))  # MuJoCo disagrees
+    out = physics.choice_check(frame)
+    assert out["plans"] == 4 and out["confirmed_plans"] == 3 and out["share"] == 0.75
+    assert out["confirmed"] is False and [e["object"] for e in out["exceptions"]] == ["d"]
+    assert physics.choice_check(frame[frame.object != "d"])["confirmed"] is True
+    assert physics.choice_check(frame[frame.grasp == "chosen"])["plans"] == 0

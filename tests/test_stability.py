@@ -123,21 +123,29 @@ def test_pushing_into_a_pad_never_breaks_before_pulling_in_plane(designs):
         assert min(r.force["+Z"], r.force["-Z"]) >= r.force["+Y"] - 1e-9
 
 
+@pytest.mark.slow
 def test_robustness_is_paired_and_seeded(designs):
+    """Same seed, same perturbations and forces; the groove beats flat on its edge; a light
+    load changes success and not the forces (the pulls go on to 30 N), and a pull stopped at
+    the load keeps the forces below it. Four 12-sample runs (~20-35 s): the load's two
+    meanings need the same perturbed grasps pulled twice."""
     a = robustness(BAR, EDGE_GRASP, designs["groove"], designs["groove"], samples=12, rng=5)
     b = robustness(BAR, EDGE_GRASP, designs["groove"], designs["groove"], samples=12, rng=5)
     f = robustness(BAR, EDGE_GRASP, FLAT, FLAT, samples=12, rng=5)
     assert np.array_equal(a.forces, b.forces)
     assert 0 <= a.success <= 1 and a.p5_force <= a.mean_force
     assert a.mean_force > f.mean_force  # the groove holds better under the same errors
-    # at an object's light load each pull stops once it holds it (a lower bound past it):
-    # below the load the forces are the full pulls', and the same samples hold it
+    # at an object's light load the pulls still go to the dynamometer's 30 N (the forces rank
+    # two pairs that both hold it); success is holding the load; stopped at the load, the
+    # forces below it are the full pulls'
     light = robustness(BAR, EDGE_GRASP, FLAT, FLAT, samples=12, rng=5, pull=2.0)
-    below = f.forces < 2.0
-    assert light.pull == 2.0 and below.any() and (~below).any()
-    assert np.allclose(light.forces[below], f.forces[below], rtol=1e-9, atol=1e-9)
-    assert np.all(light.forces[~below] >= 2.0) and np.all(light.forces <= f.forces + 1e-9)
+    assert light.pull == 2.0 and np.array_equal(light.forces, f.forces)
     assert light.success == pytest.approx(np.mean(f.forces >= 2.0))
+    stopped = robustness(BAR, EDGE_GRASP, FLAT, FLAT, samples=12, rng=5, pull=2.0, stop_at=2.0)
+    below = f.forces < 2.0
+    assert below.any() and (~below).any()
+    assert np.allclose(stopped.forces[below], f.forces[below], rtol=1e-9, atol=1e-9)
+    assert np.all(stopped.forces[~below] >= 2.0) and stopped.success == light.success
     p1, p2 = perturbations(5, 5), perturbations(5, 5)
     assert all(np.array_equal(x[0], y[0]) and x[2] == y[2] for x, y in zip(p1, p2, strict=True))
 

@@ -14,6 +14,7 @@ from reports.page import (
 )
 from tipforge.app import store
 from tipforge.app.runview import RunView
+from tipforge.physics import CHECK_DIRECTIONS
 
 
 def section(page: Page, view: RunView) -> None:
@@ -29,6 +30,9 @@ def section(page: Page, view: RunView) -> None:
                "Break force, model against MuJoCo, per direction: Spearman rank correlation "
                "over plans (undefined where one side's forces do not vary) and median ratio "
                "MuJoCo / model")
+    choice = figures["choice"]
+    if "grasp" in check:  # the plans' own grasps in the check's directions; the choice below
+        check = check[(check.grasp == "chosen") & check.direction.isin(CHECK_DIRECTIONS)]
     directions = list(dict.fromkeys(check.direction))
     fig = make_subplots(rows=1, cols=len(directions), subplot_titles=directions,
                         shared_yaxes=True)
@@ -66,3 +70,17 @@ def section(page: Page, view: RunView) -> None:
             items.append(f"<li>{escape(v['object'])} × {escape(v['pair'])}: the model says it "
                          f"{says} flat, MuJoCo the opposite; pictures: {links or 'none'}</li>")
         page.parts.append('<ul id="physics-disagree">' + "".join(items) + "</ul>")
+    if choice["plans"]:
+        verdict = ("confirmed" if choice["confirmed"] else
+                   "<strong>unconfirmed</strong>: below 80 % of the plans, MuJoCo does not "
+                   "find that the grasps chosen by holding hold at least as much")
+        page.parts.append(
+            f'<p id="physics-choice">The choice by holding, checked in MuJoCo: on '
+            f'{choice["confirmed_plans"]} of {choice["plans"]} plans whose chosen grasp is not '
+            f'the best fit, MuJoCo finds the chosen grasp holds at least as much (least over '
+            f'the six directions, within max(1 N, 10 %)): the default\'s choice is '
+            f'{verdict}.</p>')
+        if choice["exceptions"]:
+            page.table(pd.DataFrame(choice["exceptions"]),
+                       "Plans where MuJoCo finds the best-fitting grasp holds more than the "
+                       "one chosen by holding (N, least over six directions, capped at 30 N)")

@@ -425,24 +425,67 @@ def check_rows(mesh: trimesh.Trimesh, obj: str, plan: dict[str, Any],
                designs: dict[str, Design], model: dict[str, float],
                stability: StabilityParams | None = None, params: PhysicsParams | None = None,
                parts: list[FloatArray] | None = None,
-               directions: tuple[str, ...] = CHECK_DIRECTIONS) -> list[dict[str, Any]]:
+               directions: tuple[str, ...] = CHECK_DIRECTIONS, *,
+               grasp: str = "chosen") -> list[dict[str, Any]]:
     """``physics_check`` rows of one feasible plan (a ``plans`` row): per direction, the
     model's break force (``model``: direction → N, from the ``stability`` table) beside
-    MuJoCo's, and the seconds the simulation took per direction."""
+    MuJoCo's, and the seconds the simulation took per direction. ``grasp="best fit"`` pulls
+    the plan's best-fitting executable grasp (its ``best_fit_`` columns) instead of its own."""
     import time
 
     from tipforge.stability import grasp_from_arrays
 
     t0 = time.perf_counter()
-    grasp = grasp_from_arrays(plan["c1"], plan["c2"], plan["n1"], plan["n2"], plan["pointing"],
-                              bool(plan["swapped"]))
-    sim = simulate_pull(mesh, grasp, designs[plan["tip_a"]], designs[plan["tip_b"]], stability,
+    pre = "best_fit_" if grasp == "best fit" else ""
+    g = grasp_from_arrays(plan[f"{pre}c1"], plan[f"{pre}c2"], plan[f"{pre}n1"],
+                          plan[f"{pre}n2"], plan[f"{pre}pointing"], bool(plan[f"{pre}swapped"]))
+    sim = simulate_pull(mesh, g, designs[plan["tip_a"]], designs[plan["tip_b"]], stability,
                     params, directions, parts)
     seconds = (time.perf_counter() - t0) / len(directions)
     return [{"object": obj, "pair": plan["pair"], "direction": d,
              "model_force": float(model[d]), "mujoco_force": float(sim.force[d]),
              "mujoco_equilibrium": sim.equilibrium, "sink_mm": sim.sink * 1e3,
-             "seconds": seconds} for d in directions]
+             "seconds": seconds, "grasp": grasp} for d in directions]
+
+
+#: Share of the plans whose choice by holding MuJoCo must confirm (the chosen grasp holds at
+#: least as much as the best-fitting one, within the verdict's tie band) for the report to
+#: call the realistic default's choice confirmed: a decision, not a property of either model.
+CHOICE_CONFIRMED = 0.80
+
+
+def choice_check(rows: Any) -> dict[str, Any]:
+    """Whether MuJoCo confirms the choice by holding, over ``physics_check`` rows (a
+    DataFrame with its ``grasp`` column): per plan whose chosen grasp differs from its best
+    fit, the least force over the directions both were pulled in, by each model; confirmed
+    where MuJoCo's chosen least is at least the best fit's or ties it (max(1 N, 10 %),
+    capped at the dynamometer's 30 N). ``confirmed`` is None with no such plan."""
+    from tipforge.defaults import DYNAMOMETER_LIMIT, forces_tie
+
+    out: dict[str, Any] = {"plans": 0, "confirmed": None, "share": None, "exceptions": []}
+    if rows is None or not len(rows) or "grasp" not in rows:
+        return out
+    fit = rows[rows.grasp == "best fit"]
+    plans = []
+    for (obj, pair), g in fit.groupby(["object", "pair"], sort=False):
+        own = rows[(rows.object == obj) & (rows.pair == pair) & (rows.grasp == "chosen")
+                   & rows.direction.isin(set(g.direction))]
+        if own.empty:
+            continue
+        cap = DYNAMOMETER_LIMIT
+        mj = (min(float(own.mujoco_force.min()), cap), min(float(g.mujoco_force.min()), cap))
+        md = (min(float(own.model_force.min()), cap), min(float(g.model_force.min()), cap))
+        ok = mj[0] >= mj[1] or forces_tie(*mj)
+        plans.append({"object": obj, "pair": pair, "mujoco_chosen": mj[0],
+                      "mujoco_best_fit": mj[1], "model_chosen": md[0], "model_best_fit": md[1],
+                      "confirmed": ok})
+    if not plans:
+        return out
+    held = sum(p["confirmed"] for p in plans)
+    share = held / len(plans)
+    return {"plans": len(plans), "confirmed_plans": held, "share": share,
+            "confirmed": share >= CHOICE_CONFIRMED,
+            "exceptions": [p for p in plans if not p["confirmed"]]}
 
 
 def agreement(rows: Any, flat: str = "flat-flat") -> dict[str, Any]:
@@ -453,6 +496,8 @@ def agreement(rows: Any, flat: str = "flat-flat") -> dict[str, Any]:
     designed pair beats the flat one (break force, minimum over the checked directions), with
     the cases where they disagree."""
     out: dict[str, Any] = {"directions": {}}
+    if "grasp" in rows:  # the plans' own grasps, in the check's directions
+        rows = rows[(rows.grasp == "chosen") & rows.direction.isin(CHECK_DIRECTIONS)]
     for d, g in rows.groupby("direction"):
         ok = g.model_force > 0
         ratio = float((g.mujoco_force[ok] / g.model_force[ok]).median()) if ok.any() else None

@@ -202,16 +202,18 @@ def _residual(h: Hold, targets: list[DifferenceTarget], tip: Design) -> float:
 def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
                params: StabilityParams | None = None, samples: int = 200,
                rng: np.random.Generator | int | None = None,
-               pull: float = DYNAMOMETER_LIMIT, com: Any = None) -> Robustness:
+               pull: float = DYNAMOMETER_LIMIT, com: Any = None,
+               stop_at: float | None = None) -> Robustness:
     """Monte Carlo over positioning error and friction (module doc): the probability that the
     perturbed grasp resists ``pull`` newtons in every one of the six directions, with its Wilson
     interval, the mean and 5th percentile of the least break force, each sample's force (paired
-    across pairs) and the residual γ of its perturbed contacts. A pull that holds ``pull`` stops
-    there, so a sample's force at or above the load is a lower bound of its break force (what a
-    dynamometer that stops at the load reads). The default load is the paper's dynamometer
-    limit, 30 N; the evaluate stage states the object's own (its weight × the safety factor).
-    Every sample's grasp is settled and pulled in one batch
-    (:class:`tipforge.equilibrium.Holds`)."""
+    across pairs) and the residual γ of its perturbed contacts. Each pull stops once it holds
+    ``stop_at`` (default the greater of ``pull`` and the paper's 30 N dynamometer limit), so a
+    sample's force at or above it is a lower bound of its break force (what a dynamometer that
+    stops there reads), and below it the forces still rank two pairs where both hold a light
+    object's load (the Wilcoxon test). The default load is the dynamometer limit; the evaluate
+    stage states the object's own (its weight × the safety factor). Every sample's grasp is
+    settled and pulled in one batch (:class:`tipforge.equilibrium.Holds`)."""
     params = params or StabilityParams()
     g = as_grasp(grasp)
     seed = None if rng is None or isinstance(rng, np.random.Generator) else int(rng)
@@ -233,7 +235,8 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     forces, resid = np.zeros(int(samples)), np.full(int(samples), np.nan)
     if held:
         dirs = np.stack([pull_directions(h) for h in held])
-        f, _, _ = break_forces(Holds(held), dirs, params, hold_at=pull)
+        stop = max(float(pull), DYNAMOMETER_LIMIT) if stop_at is None else float(stop_at)
+        f, _, _ = break_forces(Holds(held), dirs, params, hold_at=stop)
         forces[which] = f.min(axis=1)
         resid[which] = [_residual(h, targets, on1) for h in held]
     held_count = int(np.sum(forces >= pull))

@@ -10,6 +10,7 @@ from typing import Any
 from tipforge import physics
 from tipforge.app.runview import RunView
 from tipforge.errors import StoreError, TipforgeError
+from tipforge.stability import DIRECTIONS, grasp_from_arrays, pull_test
 
 
 class PhysicsCheckError(TipforgeError):
@@ -42,7 +43,9 @@ def physics_jobs(view: RunView, pairs: list[str] | None = None) -> list[tuple[st
 
 def physics_object(view: RunView, obj_name: str, pairs: list[str]) -> list[dict[str, Any]]:
     """``physics_check`` rows of one object's plans for ``pairs``: the object decomposed once,
-    each plan simulated in the paper's four directions beside the model's forces."""
+    each plan simulated in the paper's four directions beside the model's forces; a plan that
+    chose by holding over a better-fitting grasp has both pulled in all six
+    (:func:`tipforge.physics.choice_check`)."""
     designs = view.designs
     plans = view.table("plans").to_pandas()
     tips = {t for pair in pairs for t in _plan_tips(plans, obj_name, pair)}
@@ -53,12 +56,25 @@ def physics_object(view: RunView, obj_name: str, pairs: list[str]) -> list[dict[
     stab = view.table("stability").to_pandas()
     parts = physics.object_parts(mesh)
     rows: list[dict[str, Any]] = []
+    sp = view.stability_params
     for pair in pairs:
         plan = plans[(plans.object == obj_name) & (plans.pair == pair)].iloc[0].to_dict()
         model = stab[(stab.object == obj_name) & (stab.pair == pair)].set_index(
             "direction").break_force.to_dict()
-        rows += physics.check_rows(mesh, obj_name, plan, designs, model,
-                                   view.stability_params, parts=parts)
+        if plan.get("best_fit_c1") is None:
+            rows += physics.check_rows(mesh, obj_name, plan, designs, model, sp, parts=parts)
+            continue
+        # chosen by holding over a better fit: both pulled in every direction the choice
+        # uses, the passed-over grasp by the model too (on the plan's sampling)
+        rows += physics.check_rows(mesh, obj_name, plan, designs, model, sp, parts=parts,
+                                   directions=DIRECTIONS)
+        fit = grasp_from_arrays(plan["best_fit_c1"], plan["best_fit_c2"], plan["best_fit_n1"],
+                                plan["best_fit_n2"], plan["best_fit_pointing"],
+                                bool(plan["best_fit_swapped"]))
+        fit_model = pull_test(mesh, fit, designs[plan["tip_a"]], designs[plan["tip_b"]], sp,
+                              rng=int(plan["seed"])).force
+        rows += physics.check_rows(mesh, obj_name, plan, designs, fit_model, sp, parts=parts,
+                                   directions=DIRECTIONS, grasp="best fit")
     return rows
 
 

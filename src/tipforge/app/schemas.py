@@ -150,6 +150,12 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("best_fit_rms_mm", pa.float64(), True),
         ("best_fit_holds_n", pa.float64(), True),
         ("best_fit_com_distance", pa.float64(), True),
+        ("best_fit_c1", VEC3, True),
+        ("best_fit_c2", VEC3, True),
+        ("best_fit_n1", VEC3, True),
+        ("best_fit_n2", VEC3, True),
+        ("best_fit_pointing", VEC3, True),
+        ("best_fit_swapped", pa.bool_(), True),
         doc="One planned grasp per (object, fingertip pair) (eq. 12): status 'ok', 'infeasible' "
             "(no candidate passed the feasibility tests and the gripper's check), 'too large' "
             "(a convex object wider in every direction than the gripper opens: not planned), "
@@ -175,7 +181,9 @@ SCHEMAS: dict[str, pa.Schema] = {
             "it has no rest pose; null in the paper's mode, which chooses by eq. 12 alone), "
             "and the best_fit_ columns describe the executable grasp of least objective (the "
             "returned one where the plan chose by fit): its RMS residual (mm, the paper's "
-            "Fig 11), its holding score and its centre-of-mass distance (m).",
+            "Fig 11), its holding score and its centre-of-mass distance (m), and, where it "
+            "is not the returned grasp, its contacts, normals, pointing and swap (null "
+            "otherwise).",
     ),
     "stability": _schema(
         ("object", pa.string(), False),
@@ -216,7 +224,9 @@ SCHEMAS: dict[str, pa.Schema] = {
         doc="Monte Carlo over positioning error and friction: probability of resisting the "
             "stated pull (N, the column pull: the object's load, its weight × the safety "
             "factor as the recommendation's; an object that cannot be weighed, and runs made "
-            "before it, the paper's 30 N) in every one of the six directions with its 95 % "
+            "before it, the paper's 30 N) in every one of the six directions (each pull goes "
+            "on to at least the dynamometer's 30 N, so the forces rank pairs past a light "
+            "load) with its 95 % "
             "Wilson interval (success_low, success_high), mean and 5th percentile of the minimum "
             "break force (N; a pull that holds the load stops there), mean RMS height error "
             "√(γ/2) of the perturbed contacts (mm), and each sample's least break force "
@@ -234,9 +244,12 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("sink_mm", pa.float64(), False),
         ("seconds", pa.float64(), False),
         ("benchmark", pa.string(), True),
+        ("grasp", pa.string(), False),
         doc="The pull test in MuJoCo beside the model's (tipforge.physics), per plan and paper "
             "direction, N; sink_mm is how far MuJoCo's pads sank at rest, seconds the "
-            "simulation time per direction.",
+            "simulation time per direction; grasp 'chosen' is the plan's grasp, 'best fit' "
+            "the executable grasp of least objective it was chosen over by holding (where "
+            "they differ: both then pulled in all six directions).",
     ),
     "coverage": _schema(
         ("object", pa.string(), False),
@@ -317,16 +330,20 @@ DERIVED_COLUMNS: dict[tuple[str, str], Callable[[pa.Table], pa.Array]] = {
         pa.string()),
     # plans from before perception were planned on the catalog's meshes
     ("plans", "perception"): lambda t: pa.array(["mesh"] * t.num_rows, pa.string()),
+    # checks from before the choice by holding pulled the plans' own grasps alone
+    ("physics_check", "grasp"): lambda t: pa.array(["chosen"] * t.num_rows, pa.string()),
 }
 ADDED_COLUMNS = {
     "fingertips": ("lsq_objective", "starts", "start_spread"),
     "design_residuals": ("surface",),
     "plans": ("benchmark", "perception", "truth_touched", "truth_rms_mm",
               "truth_collision_free", "truth_clearance", "truth_shift_mm", "holds_n",
-              "best_fit_rms_mm", "best_fit_holds_n", "best_fit_com_distance"),
+              "best_fit_rms_mm", "best_fit_holds_n", "best_fit_com_distance", "best_fit_c1",
+              "best_fit_c2", "best_fit_n1", "best_fit_n2", "best_fit_pointing",
+              "best_fit_swapped"),
     "plan_points": ("benchmark",),
     "stability": ("equilibrium", "squeeze", "settled_mm", "settled_deg", "turn_deg",
                   "benchmark"),
     "robustness": ("success_low", "success_high", "forces", "benchmark"),
-    "physics_check": ("benchmark",),
+    "physics_check": ("benchmark", "grasp"),
 }

@@ -338,6 +338,14 @@ def plan_row(obj: str, pair: str, tip_a: str, tip_b: str, plan: Any, seed: int,
     row["best_fit_rms_mm"] = None if fit is None else rms_mm(fit.cost, fingers=2)
     row["best_fit_holds_n"] = None if fit is None else num(fit.holds)
     row["best_fit_com_distance"] = None if fit is None else float(fit.com_distance)
+    # the passed-over grasp itself, where it is not the returned one (the physics check pulls
+    # both in MuJoCo: the choice by holding must not rest on the model's errors)
+    other = fit is not None and best is not None and (
+        not np.array_equal(fit.c1, best.c1) or not np.array_equal(fit.c2, best.c2)
+        or not np.array_equal(fit.pointing, best.pointing))
+    for k in ("c1", "c2", "n1", "n2", "pointing"):
+        row[f"best_fit_{k}"] = vec(getattr(fit, k)) if other else None
+    row["best_fit_swapped"] = bool(fit.swapped) if other and fit is not None else None
     row["swapped"] = None if best is None else bool(best.swapped)
     row["collision_free"] = None if best is None or best.collision_free is None else bool(
         best.collision_free)
