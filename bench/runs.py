@@ -8,15 +8,21 @@ printed as one table, before -> after:
 - plans with a grasp, and plans whose note says the stability model refused grasps at rest
   (``not held at rest``: better grasps refused before one was held; ``no grasp the pads hold
   at rest``: every grasp asked refused);
-- per pair: the median residual of the returned grasps (Fig 11), the median and mean least
-  break force over the paper's four directions (Fig 13, uncapped) and over all six;
-- designed versus flat on the same object, by the least paper-direction force capped at the
-  dynamometer's 30 N: wins, ties and losses with the tie band max(1 N, 10 % of the larger)
-  (docs/design.md), and the counts at 5 % and 20 % beside it;
+- per pair: the median residual of the returned grasps (Fig 11) and of the best-fitting
+  executable grasps (where a plan chose by holding), the median and mean least break force
+  over the paper's four directions (Fig 13, uncapped) and over all six (what the realistic
+  planner chooses by);
+- designed versus flat on the same object, by the least force over six directions capped at
+  the dynamometer's 30 N (and over the paper's four beside): wins, ties and losses with the
+  tie band max(1 N, 10 % of the larger) (docs/design.md), and the counts at 5 % and 20 %
+  beside it; by robustness, the McNemar and Wilcoxon paired tests' verdicts;
+- the recommendation's answers (one pair mounted, two designs printed: objects held, pairs);
 - the angle between each contact's surface normal and the closing axis (median, share over
   10°): how far the surface is from square to the pads;
 - the training residual (Fig 7) and the novel/training ratio; the MuJoCo check's agreement
-  (Spearman per direction, the verdict agreed) where the run has one; seconds per plan.
+  (Spearman per direction, the verdict agreed, and on how many plans that chose by holding
+  MuJoCo finds the chosen grasp holds at least as much as the best fit) where the run has
+  one; seconds per plan.
 
 Final line: one JSON object with every figure.
 """
@@ -82,18 +88,23 @@ def figures(run_dir: Path) -> dict:
     stab = stab[stab.object.isin(ok.object)]
     per = {}
     least_paper: dict[tuple[str, str], float] = {}
+    least_all: dict[tuple[str, str], float] = {}
     for (obj, pair), g in stab.groupby(["object", "pair"]):
         f = dict(zip(g.direction, g.break_force, strict=True))
         least_paper[(obj, pair)] = min(min(f[d] for d in PAPER), CAP)
+        least_all[(obj, pair)] = min(min(f.values()), CAP)
         per.setdefault(pair, {"paper": [], "all": []})
         per[pair]["paper"].append(min(f[d] for d in PAPER))
         per[pair]["all"].append(min(f.values()))
     pairs = {}
     for pair, g in ok.groupby("pair"):
         forces = per.get(pair, {"paper": [np.nan], "all": [np.nan]})
+        fit = (g.best_fit_rms_mm.fillna(g.rms_mm) if "best_fit_rms_mm" in g else g.rms_mm)
         pairs[pair] = {"planned": len(g),
                        "of": int((plans.pair == pair).sum()),
                        "median_rms_mm": float(g.rms_mm.median()),
+                       "median_best_fit_rms_mm": float(fit.median()),
+                       "mean_all_n": float(np.mean(forces["all"])),
                        "median_paper_n": float(np.median(forces["paper"])),
                        "mean_paper_n": float(np.mean(forces["paper"])),
                        "median_all_n": float(np.median(forces["all"]))}
@@ -107,8 +118,13 @@ def figures(run_dir: Path) -> dict:
            "refused_some_at_rest": int(notes.str.contains("not held at rest").sum()),
            "refused_all_at_rest": int(notes.str.contains("no grasp the pads hold at rest").sum()),
            "pairs": pairs,
-           "verdict": {f"{int(r * 100)}%": verdicts(least_paper, r)
+           "verdict": {f"{int(r * 100)}%": verdicts(least_all, r)
                        for r in (TIE_REL, *TIE_REL_BESIDE)},
+           "verdict_paper": verdicts(least_paper, TIE_REL),
+           "chose_over_best_fit": (int(ok.best_fit_c1.notna().sum())
+                                   if "best_fit_c1" in ok else 0),
+           "robustness": robustness_totals(view),
+           "recommendation": recommendation(view),
            "axis_angle_median_deg": float(np.median(angles)) if len(angles) else None,
            "axis_angle_over_10_share": float(np.mean(angles > 10)) if len(angles) else None,
            "training_rms_mm_median": training, "novel_rms_mm_median": novel,
@@ -118,7 +134,36 @@ def figures(run_dir: Path) -> dict:
         phys = physics_agreement(view)
         out["physics"] = {"spearman": {d: v.get("spearman")
                                        for d, v in phys["directions"].items()},
-                          "beats_flat_agree": phys["beats_flat_agree"]}
+                          "beats_flat_agree": phys["beats_flat_agree"],
+                          "choice": phys["choice"]}
+    return out
+
+
+def robustness_totals(view) -> dict[str, list[int]]:
+    """Over every designed pair: [better, worse, no significant difference, tie] by McNemar
+    (success at the run's pull) and by Wilcoxon (the per-sample forces)."""
+    from reports.summary import stability_wins
+
+    out = {"mcnemar": [0, 0, 0, 0], "wilcoxon": [0, 0, 0, 0]}
+    for r in stability_wins(view):
+        for key, prefix in (("mcnemar", "robustness"), ("wilcoxon", "wilcoxon")):
+            if f"{prefix}_wins" not in r:
+                continue
+            for i, k in enumerate(("wins", "losses", "no_difference", "ties")):
+                out[key][i] += r[f"{prefix}_{k}"]
+    return out
+
+
+def recommendation(view) -> dict[str, str]:
+    """The exact recommendation's answers: objects held and the pairs, per question."""
+    if not view.has("recommendation"):
+        return {}
+    out = {}
+    for r in view.table("recommendation").to_pylist():
+        if r["asked"] and r["method"] == "exact":
+            out[r["question"]] = (f"{r['covered']}/{r['objects']} held by "
+                                  + ", ".join(f"{p} ({h})" for p, h in
+                                              zip(r["pairs"], r["holds"], strict=True)))
     return out
 
 
@@ -132,8 +177,9 @@ def print_pair(b: dict, a: dict) -> None:
     print(f"plans refusing grasps at rest (some / all): {b['refused_some_at_rest']} / "
           f"{b['refused_all_at_rest']} -> {a['refused_some_at_rest']} / "
           f"{a['refused_all_at_rest']}")
-    print(f"{'pair':<10} {'planned':>9} {'median RMS mm':>16} {'median min4 N':>15} "
-          f"{'mean min4 N':>13} {'median min6 N':>15} {'vs flat W/T/L (10 %)':>22}")
+    print(f"{'pair':<10} {'planned':>9} {'median RMS mm':>16} {'best-fit RMS':>16} "
+          f"{'median min4 N':>15} {'mean min4 N':>13} {'median min6 N':>15} "
+          f"{'mean min6 N':>13} {'min6 vs flat W/T/L':>20} {'min4 W':>8}")
     for pair in b["pairs"]:
         pb, pa = b["pairs"][pair], a["pairs"].get(pair)
         if pa is None:
@@ -142,17 +188,30 @@ def print_pair(b: dict, a: dict) -> None:
         wtl = "" if vb is None or va is None else (
             f"{vb['wins']}/{vb['ties']}/{vb['losses']} -> {va['wins']}/{va['ties']}/"
             f"{va['losses']}")
+        wb4, wa4 = b["verdict_paper"].get(pair), a["verdict_paper"].get(pair)
+        w4 = "" if wb4 is None or wa4 is None else f"{wb4['wins']} -> {wa4['wins']}"
+
+        def both(key, fmt=".1f", pb=pb, pa=pa):
+            return _v(pb.get(key), fmt) + " -> " + _v(pa.get(key), fmt)
+
         print(f"{pair:<10} {pb['planned']:>3} -> {pa['planned']:<3} "
-              f"{_v(pb['median_rms_mm']) + ' -> ' + _v(pa['median_rms_mm']):>16} "
-              f"{_v(pb['median_paper_n'], '.1f') + ' -> ' + _v(pa['median_paper_n'], '.1f'):>15} "
-              f"{_v(pb['mean_paper_n'], '.1f') + ' -> ' + _v(pa['mean_paper_n'], '.1f'):>13} "
-              f"{_v(pb['median_all_n'], '.1f') + ' -> ' + _v(pa['median_all_n'], '.1f'):>15} "
-              f"{wtl:>22}")
+              f"{both('median_rms_mm', '.3f'):>16} {both('median_best_fit_rms_mm', '.3f'):>16} "
+              f"{both('median_paper_n'):>15} {both('mean_paper_n'):>13} "
+              f"{both('median_all_n'):>15} {both('mean_all_n'):>13} {wtl:>20} {w4:>8}")
     for band in ("5%", "10%", "20%"):
         tb = [sum(v[k] for v in b["verdict"][band].values()) for k in ("wins", "ties", "losses")]
         ta = [sum(v[k] for v in a["verdict"][band].values()) for k in ("wins", "ties", "losses")]
         print(f"designed vs flat over every designed pair, band {band}: wins/ties/losses "
               f"{tb[0]}/{tb[1]}/{tb[2]} -> {ta[0]}/{ta[1]}/{ta[2]}")
+    for key in ("mcnemar", "wilcoxon"):
+        rb, ra = b["robustness"][key], a["robustness"][key]
+        print(f"robustness by {key} over every designed pair (better/worse/no difference/tie): "
+              f"{'/'.join(map(str, rb))} -> {'/'.join(map(str, ra))}")
+    for q in ("mounts", "prints"):
+        print(f"recommendation, {q}: {b['recommendation'].get(q, '-')} -> "
+              f"{a['recommendation'].get(q, '-')}")
+    print(f"plans that chose by holding over a better fit: {b['chose_over_best_fit']} -> "
+          f"{a['chose_over_best_fit']}")
     for key, text in (("axis_angle_median_deg", "normal vs closing axis, median deg"),
                       ("axis_angle_over_10_share", "share of contacts over 10 deg"),
                       ("training_rms_mm_median", "training residual (Fig 7), median mm"),
@@ -166,6 +225,14 @@ def print_pair(b: dict, a: dict) -> None:
             rho = ", ".join(f"{d} {_v(v, '.2f')}" for d, v in fig["physics"]["spearman"].items())
             print(f"{label}: MuJoCo Spearman {rho}; designed beats flat agreed "
                   f"{fig['physics']['beats_flat_agree']}")
+            choice = fig["physics"].get("choice") or {}
+            if choice.get("plans"):
+                print(f"{label}: MuJoCo finds the chosen grasp holds at least as much as the "
+                      f"best fit on {choice['confirmed_plans']}/{choice['plans']} plans"
+                      + "".join(f"\n  exception {e['object']} x {e['pair']}: MuJoCo "
+                                f"{e['mujoco_chosen']:.1f} vs {e['mujoco_best_fit']:.1f} N, "
+                                f"model {e['model_chosen']:.1f} vs {e['model_best_fit']:.1f} N"
+                                for e in choice["exceptions"]))
 
 
 def main() -> None:

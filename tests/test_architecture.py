@@ -51,6 +51,15 @@ def test_the_core_imports_one_way():
     for name, imported in graph.items():
         if name not in app:
             assert not imported & app, (name, sorted(imported & app))
+    # the planning code chooses by a score it is given: it never reaches the stability
+    # model (tipforge.grasp_planning joins them, docs/design.md "The grasp that holds")
+    reach, todo = set(), ["tipforge.planner"]
+    while todo:
+        for m in graph.get(todo.pop(), set()) - reach:
+            reach.add(m)
+            todo.append(m)
+    assert not reach & {"tipforge.stability", "tipforge.equilibrium", "tipforge.grasp_planning"}
+    assert "tipforge.stability" in graph["tipforge.grasp_planning"]
     # nothing in the core or the application layer reaches the orchestration or the report
     for path in CORE.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):

@@ -211,15 +211,6 @@ def _vec3(value: Any, ctx: _Ctx, positive: bool = False, nonzero: bool = False) 
 MAX_NAME_CHARS = 256
 
 
-#: Characters a name may not hold although Unicode calls them format characters: the
-#: bidirectional embeddings, overrides and isolates (U+202A-202E, U+2066-2069: they reorder
-#: what a terminal or a page shows, so "gpj.exe" can read as "exe.jpg") and the invisible
-#: zero-width space, word joiner and byte-order mark (two names that look the same). The
-#: zero-width joiner and non-joiner stay allowed: Persian, Indic scripts and emoji need them.
-HIDDEN_CHARACTERS = frozenset("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069"
-                              "\u200b\u2060\ufeff")
-
-
 #: The joiners some scripts need inside a word (Arabic, Indic): format characters, but kept.
 JOINERS = frozenset("\u200c\u200d")
 _IGNORABLE = regex.compile(r"\p{Default_Ignorable_Code_Point}|\p{Cf}")
@@ -227,25 +218,26 @@ _IGNORABLE = regex.compile(r"\p{Default_Ignorable_Code_Point}|\p{Cf}")
 
 def _invisible(ch: str) -> bool:
     """Whether a character is invisible in a name: Unicode's Default_Ignorable_Code_Point (the
-    soft hyphen, the combining grapheme joiner, the Mongolian vowel separator, variation
-    selectors, ...) or a format character (the marks LRM, RLM, ALM, the interlinear
-    annotations), but for ``JOINERS``: "cube", "cube\u200e" and "cub\u00ade" would all read
-    "cube"."""
+    soft hyphen, the combining grapheme joiner, the zero-width space, the word joiner, the
+    byte-order mark, variation selectors, ...) or a format character (the bidirectional
+    embeddings, overrides and isolates U+202A-202E and U+2066-2069, which reorder what a
+    terminal shows so "gpj.exe" can read as "exe.jpg"; the marks LRM, RLM, ALM), but for
+    ``JOINERS``: "cube", "cube\u200e" and "cub\u00ade" would all read "cube"."""
     return ch not in JOINERS and _IGNORABLE.match(ch) is not None
 
 
 def _name(value: Any, ctx: _Ctx) -> str:
     """An object's or a catalog's name: a non-empty string of at most MAX_NAME_CHARS
     characters, without control characters or line and paragraph separators (they would break
-    one-line messages and can drive a terminal), without ``HIDDEN_CHARACTERS``, no outer
-    spaces."""
+    one-line messages and can drive a terminal), without invisible or bidirectional
+    characters (:func:`_invisible`), no outer spaces."""
     name = _text(value, ctx)
     if len(name) > MAX_NAME_CHARS:
         raise ctx.fail(f"expected a name of at most {MAX_NAME_CHARS} characters, got "
                        f"{len(name)}: {show(name)}")
     if any(unicodedata.category(ch) in ("Cc", "Zl", "Zp") for ch in name):
         raise ctx.fail(f"expected a name without control characters, got {show(name)}")
-    hidden = next((ch for ch in name if ch in HIDDEN_CHARACTERS or _invisible(ch)), None)
+    hidden = next((ch for ch in name if _invisible(ch)), None)
     if hidden is not None:
         raise ctx.fail(f"expected a name without bidirectional or invisible characters, got "
                        f"U+{ord(hidden):04X} in {show(name)}")
