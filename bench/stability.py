@@ -130,9 +130,9 @@ def check(run: Path, label: str) -> dict:
     """The physics check of a run's plans (the physics stage's own computation), twice."""
     import pandas as pd
 
-    from tipforge import physics
     from tipforge.app import physics_check
     from tipforge.app.runview import RunView
+    from tipforge.physics_agreement import agreement
 
     rows, t0 = [], time.perf_counter()
     view = RunView.load(run)
@@ -145,7 +145,7 @@ def check(run: Path, label: str) -> dict:
                           for r in physics_check.physics_object(RunView.load(run), obj, pairs)])
     same = bool(np.array_equal(df.mujoco_force.to_numpy()[:len(again)],
                                again.mujoco_force.to_numpy()))
-    a = physics.agreement(df)
+    a = agreement(df)
     per_pull = seconds / max(len(df), 1)
     print(f"{label}: {len(df)} simulated pulls, {per_pull:.2f} s each (target 2 s); designed "
           f"beats flat agreed on {a['beats_flat_agree']}; a second check of "

@@ -66,7 +66,7 @@ def print_sweep(sweep_dir: Path, run_dirs: dict[int, Path]) -> None:
 
 
 def print_agreement(figures: dict[str, Any]) -> None:
-    """The physics check's agreement figures (:func:`tipforge.physics.agreement`)."""
+    """The physics check's agreement figures (:func:`tipforge.physics_agreement.agreement`)."""
     for d, v in figures["directions"].items():
         rho = ("undefined (" + v["constant"] + ")" if v.get("spearman") is None
                else f"{v['spearman']:.2f}")
@@ -78,7 +78,7 @@ def print_agreement(figures: dict[str, Any]) -> None:
 
 
 def choice_lines(choice: dict[str, Any] | None) -> list[str]:
-    """The physics check of the choice by holding in words (:func:`tipforge.physics.
+    """The physics check of the choice by holding in words (:func:`tipforge.physics_agreement.
     choice_check`): on how many plans MuJoCo finds the chosen grasp holds at least as much as
     the best-fitting one, the verdict on the default's choice, and each exception."""
     if not choice or not choice["plans"]:

@@ -59,7 +59,7 @@ def run_physics(run: Path, pairs: list[str] | None, optional: bool = True) -> di
 def physics(run_dir: str, pairs: list[str] | None = None) -> dict[str, Any]:
     """Simulate the run's feasible plans of ``pairs`` (default: the flat pair and the designed
     pair of lowest median residual) in MuJoCo; write ``physics_check`` and rebuild the report.
-    Returns the agreement figures (:func:`tipforge.physics.agreement`)."""
+    Returns the agreement figures (:func:`tipforge.physics_agreement.agreement`)."""
     run = Path(run_dir)
     figures = run_physics(run, pairs)
     report(run, publish=False)

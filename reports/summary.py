@@ -216,10 +216,10 @@ def design_summary(view: RunView) -> list[dict[str, Any]]:
 
 
 def physics_agreement(view: RunView) -> dict[str, Any]:
-    """:func:`tipforge.physics.agreement` over the run's ``physics_check`` table, and under
-    ``choice`` whether MuJoCo confirms the choice by holding
-    (:func:`tipforge.physics.choice_check`)."""
-    from tipforge.physics import agreement, choice_check
+    """:func:`tipforge.physics_agreement.agreement` over the run's ``physics_check`` table,
+    and under ``choice`` whether MuJoCo confirms the choice by holding
+    (:func:`tipforge.physics_agreement.choice_check`)."""
+    from tipforge.physics_agreement import agreement, choice_check
 
     rows = view.table("physics_check").to_pandas()
     return {**agreement(rows), "choice": choice_check(rows)}

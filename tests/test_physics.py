@@ -9,6 +9,7 @@ import trimesh
 
 from tests.test_stability import BOX, BOX_GRASP, FLAT, TIP, groove
 from tipforge import physics
+from tipforge.physics_agreement import choice_check
 from tipforge.stability import StabilityParams, grasp_from_arrays
 from tipforge.stability import pull_test as model_pull
 
@@ -278,8 +279,8 @@ def test_choice_check_counts_where_mujoco_confirms_the_choice_by_holding():
                          + rows("b", (4.0, 4.5, 4.2), (4.8, 5.0, 5.0))  # 4 vs 4.8: a tie
                          + rows("c", (31.0, 40.0, 35.0), (30.0, 30.0, 32.0))  # both capped
                          + rows("d", (2.0, 2.0, 2.0), (9.0, 9.0, 9.0)))  # MuJoCo disagrees
-    out = physics.choice_check(frame)
+    out = choice_check(frame)
     assert out["plans"] == 4 and out["confirmed_plans"] == 3 and out["share"] == 0.75
     assert out["confirmed"] is False and [e["object"] for e in out["exceptions"]] == ["d"]
-    assert physics.choice_check(frame[frame.object != "d"])["confirmed"] is True
-    assert physics.choice_check(frame[frame.grasp == "chosen"])["plans"] == 0
+    assert choice_check(frame[frame.object != "d"])["confirmed"] is True
+    assert choice_check(frame[frame.grasp == "chosen"])["plans"] == 0

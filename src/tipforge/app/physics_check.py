@@ -45,7 +45,7 @@ def physics_object(view: RunView, obj_name: str, pairs: list[str]) -> list[dict[
     """``physics_check`` rows of one object's plans for ``pairs``: the object decomposed once,
     each plan simulated in the paper's four directions beside the model's forces; a plan that
     chose by holding over a better-fitting grasp has both pulled in all six
-    (:func:`tipforge.physics.choice_check`)."""
+    (:func:`tipforge.physics_agreement.choice_check`)."""
     designs = view.designs
     plans = view.table("plans").to_pandas()
     tips = {t for pair in pairs for t in _plan_tips(plans, obj_name, pair)}
