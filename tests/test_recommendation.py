@@ -157,17 +157,21 @@ def pulls(obj, pair, forces, equilibrium=True):
 
 
 FOUR = {"+X": 5.0, "-X": 6.0, "+Z": 7.0, "-Z": 8.0}
+#: The six directions the recommendation holds the load in (the paper's four and ±Y^F).
+SIX = {**FOUR, "+Y": 5.5, "-Y": 6.5}
 
 
 def test_coverage_says_which_pair_holds_and_why_not():
     plans = pd.DataFrame([plan("o", "I-I"), plan("o", "I-II", status="infeasible"),
                           plan("o", "II-II", collision_free=False), plan("o", "flat-flat"),
-                          plan("o", "III-III"), plan("o", "I-III", collision_free=None)])
+                          plan("o", "III-III"), plan("o", "I-III", collision_free=None),
+                          plan("o", "II-III")])
     stab = pd.DataFrame(
-        pulls("o", "I-I", FOUR) + pulls("o", "II-II", FOUR)
-        + pulls("o", "flat-flat", {**FOUR, "+Z": 1.0, "+Y": 0.1})  # +Y is no paper direction
-        + pulls("o", "III-III", FOUR, equilibrium=False)
-        + pulls("o", "I-III", FOUR))
+        pulls("o", "I-I", SIX) + pulls("o", "II-II", SIX)
+        + pulls("o", "flat-flat", {**SIX, "+Z": 1.0})
+        + pulls("o", "III-III", SIX, equilibrium=False)
+        + pulls("o", "I-III", SIX)
+        + pulls("o", "II-III", {**SIX, "-Y": 0.1}))  # gravity's pull in a top-down pick
     loads = {"o": coverage.ObjectLoad("o", 2.0, None, "fixed")}
     frame = coverage.coverage(plans, stab, loads).set_index("pair")
     assert frame.loc["I-I", "covered"] and frame.loc["I-I", "margin"] == pytest.approx(2.5)
@@ -177,12 +181,17 @@ def test_coverage_says_which_pair_holds_and_why_not():
     assert frame.loc["flat-flat", "reason"] == "breaks at 1.00 N < 2.00 N in +Z"
     assert frame.loc["III-III", "reason"] == "not held at rest (the stability model)"
     assert frame.loc["I-III", "covered"]  # the paper's planner checks no gripper bodies
+    assert frame.loc["II-III", "reason"] == "breaks at 0.10 N < 2.00 N in -Y"
     assert list(frame.covered) == [r == "" for r in frame.reason]
+    # the paper's four directions, asked by keyword, leave the pointing out
+    paper = coverage.coverage(plans, stab, loads,
+                              directions=("+X", "-X", "+Z", "-Z")).set_index("pair")
+    assert paper.loc["II-III", "covered"] and paper.loc["II-III", "least_break_n"] == 5.0
 
 
 def test_a_direction_without_a_pull_test_does_not_cover():
     plans = pd.DataFrame([plan("o", "I-I")])
-    stab = pd.DataFrame(pulls("o", "I-I", {"+X": 9.0, "-X": 9.0, "+Z": 9.0}))
+    stab = pd.DataFrame(pulls("o", "I-I", {d: 9.0 for d in SIX if d != "-Z"}))
     frame = coverage.coverage(plans, stab, {"o": coverage.ObjectLoad("o", 1.0, None, "fixed")})
     assert not frame.covered.iloc[0] and frame.reason.iloc[0] == "no pull test in -Z"
 
@@ -271,7 +280,7 @@ def test_a_flat_scan_has_no_load_and_holds_nothing():
         coverage.object_load(obj, LoadRule(), sheet)
     no_load = coverage.ObjectLoad("sheet", None, None, "no load: flat")
     plans = pd.DataFrame([plan("sheet", "I-I")])
-    frame = coverage.coverage(plans, pd.DataFrame(pulls("sheet", "I-I", FOUR)),
+    frame = coverage.coverage(plans, pd.DataFrame(pulls("sheet", "I-I", SIX)),
                               {"sheet": no_load})
     assert not frame.covered.iloc[0]
     assert frame.reason.iloc[0] == "its load is unknown (see mass_source)"

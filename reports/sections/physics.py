@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from html import escape
+from typing import Any
 
 import pandas as pd
 import plotly.graph_objects as go
@@ -70,17 +71,24 @@ def section(page: Page, view: RunView) -> None:
             items.append(f"<li>{escape(v['object'])} × {escape(v['pair'])}: the model says it "
                          f"{says} flat, MuJoCo the opposite; pictures: {links or 'none'}</li>")
         page.parts.append('<ul id="physics-disagree">' + "".join(items) + "</ul>")
-    if choice["plans"]:
-        verdict = ("confirmed" if choice["confirmed"] else
-                   "<strong>unconfirmed</strong>: below 80 % of the plans, MuJoCo does not "
-                   "find that the grasps chosen by holding hold at least as much")
-        page.parts.append(
-            f'<p id="physics-choice">The choice by holding, checked in MuJoCo: on '
-            f'{choice["confirmed_plans"]} of {choice["plans"]} plans whose chosen grasp is not '
-            f'the best fit, MuJoCo finds the chosen grasp holds at least as much (least over '
-            f'the six directions, within max(1 N, 10 %)): the default\'s choice is '
-            f'{verdict}.</p>')
-        if choice["exceptions"]:
-            page.table(pd.DataFrame(choice["exceptions"]),
-                       "Plans where MuJoCo finds the best-fitting grasp holds more than the "
-                       "one chosen by holding (N, least over six directions, capped at 30 N)")
+    choice_section(page, choice)
+
+
+def choice_section(page: Any, choice: dict[str, Any]) -> None:
+    """Whether MuJoCo confirms the choice by holding (:func:`tipforge.physics_agreement.
+    choice_check`): the count, the verdict (unconfirmed below 80 %) and each exception."""
+    if not choice["plans"]:
+        return
+    verdict = ("confirmed" if choice["confirmed"] else
+               "<strong>unconfirmed</strong>: below 80 % of the plans, MuJoCo does not "
+               "find that the grasps chosen by holding hold at least as much")
+    page.parts.append(
+        f'<p id="physics-choice">The choice by holding, checked in MuJoCo: on '
+        f'{choice["confirmed_plans"]} of {choice["plans"]} plans whose chosen grasp is not '
+        f'the best fit, MuJoCo finds the chosen grasp holds at least as much (least over '
+        f'the six directions, within max(1 N, 10 %)): the default\'s choice is '
+        f'{verdict}.</p>')
+    if choice["exceptions"]:
+        page.table(pd.DataFrame(choice["exceptions"]),
+                   "Plans where MuJoCo finds the best-fitting grasp holds more than the "
+                   "one chosen by holding (N, least over six directions, capped at 30 N)")

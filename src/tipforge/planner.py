@@ -397,6 +397,16 @@ def _merged(found: list[_Search], levels: int
     return best, everything, searched
 
 
+def _checked(params: PlannerParams | None, method: str) -> PlannerParams:
+    """The plan's parameters (default :class:`PlannerParams`), and its method checked."""
+    params = params or PlannerParams()
+    if not isinstance(params, PlannerParams):
+        raise PlannerError(f"Expected params to be PlannerParams, got {type(params).__name__}")
+    if method not in METHODS:
+        raise PlannerError(f"Expected method in {', '.join(map(repr, METHODS))}, got {method!r}")
+    return params
+
+
 def plan(
     mesh: trimesh.Trimesh,
     tip_a: Design,
@@ -424,25 +434,18 @@ def plan(
     centres : (k, 3) float grasp centres to use instead of sampling them (all get the full
         search).
     search_frame : (3, 3) rotation whose axes the spherical angles refer to (default: world).
-    accept : a test of the grasps about to be returned (the best and its top list); a refused
-        best gives way to the next accepted grasp (the evaluate stage passes the stability
-        model's rest pose, so the planner returns no grasp the model cannot hold).
+    accept : a test of the grasps about to be returned; a refused best gives way to the next
+        accepted grasp (e.g. the stability model's rest pose).
     observed : what a sensor saw (:mod:`tipforge.perception`): ``mesh`` is then the space that
         may be occupied, and a contact counts only on the observed points.
-    score : how much each grasp holds (N; :class:`tipforge.stability.Holding`'s ``forces``):
-        the plan then chooses by holding among its distinct executable grasps
-        (:func:`tipforge.top_grasps.holding_pool`, :func:`tipforge.top_grasps.by_holding`),
-        asking ``accept`` only where none of them holds anything. The evaluate stage passes it
-        in the realistic mode; the paper's mode chooses by eq. 12 alone.
+    score : how much each grasp holds (N): the plan then chooses by holding among its distinct
+        executable grasps (:func:`tipforge.top_grasps.by_holding`), asking ``accept`` only
+        where none holds anything. :func:`tipforge.plan` wires the stability model in.
 
     Returns a :class:`GraspPlan`.
     """
     t0 = time.perf_counter()
-    params = params or PlannerParams()
-    if not isinstance(params, PlannerParams):
-        raise PlannerError(f"Expected params to be PlannerParams, got {type(params).__name__}")
-    if method not in METHODS:
-        raise PlannerError(f"Expected method in {', '.join(map(repr, METHODS))}, got {method!r}")
+    params = _checked(params, method)
     gen = np.random.default_rng(rng)
     scene = prepare(mesh, tip_a, tip_b, params, gen, search_frame, accept, observed, score)
     counts = [new_counts() for _ in range(params.levels)]
@@ -457,9 +460,8 @@ def plan(
                      searched=tuple(np.concatenate(s) if s else np.zeros((0, 3))
                                     for s in searched),
                      centres=np.array([c.point for c in _every_centre(candidates, scene.drawn)]),
-                     com=scene.com,
-                     searched_centres=np.array([c.point for f in found for c in f.centres]
-                                               ).reshape(-1, 3),
+                     com=scene.com, searched_centres=np.array(
+                         [c.point for f in found for c in f.centres]).reshape(-1, 3),
                      seconds=time.perf_counter() - t0, method=method, mode=params.mode,
                      gripper=None if params.gripper is None else params.gripper.name,
                      widened=widened, note=note, best_fit=out.best_fit)
