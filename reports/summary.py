@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from tipforge.app.runview import RunView
-from tipforge.defaults import DYNAMOMETER_LIMIT, forces_tie
+from tipforge.defaults import DYNAMOMETER_LIMIT, TIE_FORCE_ABS, forces_tie
 from tipforge.stability import DIRECTIONS, PAPER_DIRECTIONS
 
 
@@ -38,7 +38,7 @@ def verdict_counts(designed: Any, flat: Any, *, rel: float | None = None) -> tup
     for a, b in zip(np.minimum(designed, DYNAMOMETER_LIMIT), np.minimum(flat, DYNAMOMETER_LIMIT),
                     strict=True):
         tie = (forces_tie(float(a), float(b)) if rel is None
-               else abs(a - b) <= max(1.0, rel * max(a, b)))
+               else abs(a - b) <= max(TIE_FORCE_ABS, rel * max(a, b)))
         if tie:
             ties += 1
         elif a > b:

@@ -91,6 +91,15 @@ def test_the_command_line_is_the_top_floor():
         assert not {f for f, m in _imported_packages(folder) if m == "flows"}, folder
 
 
+def test_the_design_stages_key_does_not_reach_the_planner():
+    """tipforge.plan is re-exported lazily by name: the package's __init__ (which every module
+    reaches) imports nothing, so the design stage's cache key stays off the planner and the
+    stability model, and editing them re-plans without re-designing."""
+    reached = set(provenance.reach(["tipforge.app.designing", "tipforge.clustering"]))
+    assert "tipforge.fingertip_sqp" in reached or "tipforge.fingertip" in reached
+    assert not reached & {"tipforge.planner", "tipforge.stability", "tipforge.grasp_planning"}
+
+
 @pytest.mark.slow
 def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkeypatch, tmp_path):
     from tasks.evaluate import plan_object

@@ -45,13 +45,13 @@ def test_forces_tie_is_the_verdicts_band():
 
 def test_by_holding_takes_the_best_fit_among_the_grasps_that_tie_the_most():
     """The order of the choice: of the grasps whose score ties the greatest left, the least
-    eq. 12 cost; a grasp that holds nothing never before one that holds; scores capped."""
+    objective; a grasp that holds nothing never before one that holds; scores capped."""
     from dataclasses import dataclass
 
     @dataclass(frozen=True)
-    class G:  # by_holding reads the cost and writes the score
+    class G:  # by_holding reads the objective and writes the score
         i: int
-        cost: float
+        objective: float
         holds: float | None = None
 
     gs = [G(0, 1.0), G(1, 0.5), G(2, 0.1), G(3, 0.0), G(4, 0.2)]
@@ -60,7 +60,7 @@ def test_by_holding_takes_the_best_fit_among_the_grasps_that_tie_the_most():
     # 45 N caps to 30: alone at the top; then 20 and 19.5 tie (least cost 0.5 first)
     assert [g.i for g in out] == [4, 1, 0, 2, 3]
     assert out[0].holds == DYNAMOMETER_LIMIT and out[-1].holds == 0.0
-    # nothing holds: the order is by cost
+    # nothing holds: the order is by objective
     assert [g.i for g in by_holding(gs, [0.0] * 5)] == [3, 2, 4, 1, 0]  # type: ignore[arg-type]
 
 

@@ -353,6 +353,12 @@ def test_wilcoxon_against_its_closed_form_and_where_mcnemar_saturates():
     r = wilcoxon(a, b)
     assert (r.only_a, r.only_b) == (6, 1) and r.p_value == pytest.approx(min(1.0, p))
     assert wilcoxon(a, a).verdict == "tie"
+    # the direction is the greater rank sum's: many small wins do not outweigh large losses
+    small_wins = np.array([11.0] * 13 + [0.0] * 12) + np.linspace(0, 0.1, 25)
+    large_losses = np.array([10.0] * 13 + [10.0] * 12) + np.linspace(0, 0.1, 25)
+    r = wilcoxon(small_wins, large_losses)
+    assert np.median(small_wins - large_losses) > 0 and r.p_value < 0.05
+    assert r.verdict == "worse"
     # every sample holds a 2 N load with either pair: McNemar cannot tell; Wilcoxon can
     load = 2.0
     strong_f = np.linspace(2.5, 6.0, 12)

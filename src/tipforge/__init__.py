@@ -7,6 +7,8 @@ orchestration lives in the ``flows`` and ``tasks`` packages of the same distribu
 
 from __future__ import annotations
 
+import importlib
+
 __version__ = "0.1.0"
 
 __all__ = ["plan"]
@@ -16,7 +18,7 @@ def __getattr__(name: str) -> object:
     # ``tipforge.plan`` without importing the numerical core on ``import tipforge`` (the
     # command line's start-up and the architecture tests import the package alone)
     if name == "plan":
-        from tipforge.grasp_planning import plan
-
-        return plan
+        # by name, not an import statement: the tasks' cache keys follow the imports a
+        # module's source makes, and every module reaches this package's __init__
+        return importlib.import_module("tipforge.grasp_planning").plan
     raise AttributeError(f"module 'tipforge' has no attribute {name!r}")

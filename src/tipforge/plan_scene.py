@@ -72,10 +72,10 @@ class Scene:
 
 
 #: A test of grasps the planner is about to return (True: it may return the grasp): the
-#: evaluate stage passes the stability model's rest pose (tipforge.stability.Holding).
+#: public tipforge.plan passes the stability model's rest pose (tipforge.stability.Holding).
 Accept = Callable[[list["Grasp"]], list[bool]]
 #: How much each grasp holds (N, capped; 0 without a rest pose): the realistic planner chooses
-#: by it (the evaluate stage passes the stability model's, tipforge.stability.Holding.forces).
+#: by it (tipforge.plan passes the stability model's, tipforge.stability.Holding.forces).
 HoldScore = Callable[[list["Grasp"]], list[float]]
 
 
@@ -323,7 +323,7 @@ def level_grid(params: PlannerParams, star: tuple[float, float, float], level: i
     a, b, t = star
     count = iterations if pointings is None else pointings
     if level == 0 and params.gripper is not None:
-        count = 4 * max(1, round(count / 4))
+        count = 4 * max(1, int(count / 4 + 0.5))  # halves up (round() sends them to even)
     return (np.linspace(a - np.pi / (2 * shrink), a + np.pi / (2 * shrink), iterations),
             np.linspace(b - np.pi / (2 * shrink), b + np.pi / (2 * shrink), iterations),
             pointing_grid(t, np.pi / shrink, count))

@@ -229,12 +229,14 @@ def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.rand
     p = scene.params
     best, everything, _ = _merged(found, p.levels)
     if scene.score is not None:
-        chosen = _chosen_by_holding(scene, everything)
+        chosen = _chosen_by_holding(scene, everything, found)
         if chosen is not None:
             return chosen if chosen.best is not None else _held_search(
                 scene, method, centres, gen, counts, found, everything, chosen.best_fit)
     top = distinct_grasps(scene, everything, p.top_k, p.distinct_distance)
     best = final_best(scene, best, top)
+    if best is not None and scene.score is not None:  # a plan that chooses by holding says it
+        best = by_holding([best], list(scene.score([best])))[0]
     if best is not None or not scene.unheld or p.gripper is None:
         return _Returned(best=best, top=top, best_fit=best if scene.accept is None else None,
                          found=found, held_rounds=0)
@@ -246,7 +248,8 @@ def _returned(scene: Scene, method: str, centres: ArrayLike | None, gen: np.rand
                      found=found + again, held_rounds=rounds)
 
 
-def _chosen_by_holding(scene: Scene, everything: list[Grasp]) -> _Returned | None:
+def _chosen_by_holding(scene: Scene, everything: list[Grasp], found: list[_Search]
+                       ) -> _Returned | None:
     """The choice by holding (docs/design.md): the pool of distinct executable grasps
     (:func:`tipforge.top_grasps.holding_pool`) scored in one batch, returned in the order of
     :func:`tipforge.top_grasps.by_holding`; None without an executable grasp, a result with no
@@ -257,12 +260,13 @@ def _chosen_by_holding(scene: Scene, everything: list[Grasp]) -> _Returned | Non
         return None
     ordered = by_holding(pool, list(scene.score(pool)))
     held = [g for g in ordered if g.holds]
-    best_fit = next(g for g in ordered if grasp_key(g) == grasp_key(pool[0]))
+    fit = grasp_key(min(pool, key=lambda g: g.objective))
+    best_fit = next(g for g in ordered if grasp_key(g) == fit)
     if not held:
         scene.unheld.extend(pool)
-        return _Returned(best=None, top=(), best_fit=best_fit, found=[], held_rounds=0)
+        return _Returned(best=None, top=(), best_fit=best_fit, found=found, held_rounds=0)
     return _Returned(best=held[0], top=tuple(held[:int(p.top_k)]), best_fit=best_fit,
-                     found=[], held_rounds=0)
+                     found=found, held_rounds=0)
 
 
 def _held_search(scene: Scene, method: str, centres: ArrayLike | None,
@@ -452,7 +456,7 @@ def plan(
     candidates, found = _centres_searched(scene, method, centres, gen, counts)
     widened = len(found) - 1 if centres is None and params.centre_mode == "spread" else 0
     out = _returned(scene, method, centres, gen, counts, found)
-    best, top, found, held_rounds = out.best, out.top, out.found or found, out.held_rounds
+    best, top, found, held_rounds = out.best, out.top, out.found, out.held_rounds
     searched = _merged(found, params.levels)[2]
     note = search_note(params, best, widened, counts, len(candidates), len(scene.unheld),
                        "" if observed is None else observed.rule, held_rounds)

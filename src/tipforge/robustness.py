@@ -2,8 +2,8 @@
 and the paired test that says whether one fingertip pair is more robust than another.
 
 Each sample moves the gripper relative to the object (a translation and a small rotation) and
-draws a friction coefficient; the perturbed grasp is closed, settled and pulled in the paper's
-six directions by the pull-test model (:mod:`tipforge.stability`: the paper's four and the
+draws a friction coefficient; the perturbed grasp is closed, settled and pulled in six
+directions by the pull-test model (:mod:`tipforge.stability`: the paper's four and the
 pointing, ±Y^F, along which gravity pulls in a top-down pick); the sample succeeds when it holds
 the stated load in every one (the evaluate stage states the object's: its weight × the safety
 factor, as the recommendation; the default here is the paper's 30 N dynamometer limit). The same
@@ -11,8 +11,8 @@ seed gives the same perturbations, so two fingertip pairs on one object meet ide
 their outcomes are paired, and "designed beats flat" is decided by an exact McNemar test on the
 discordant pairs (samples where exactly one of the two holds), not by comparing two
 proportions; beside it, a Wilcoxon signed-rank test on the paired per-sample least break forces
-(capped at the load), which still separates two pairs when both hold a light object's load on
-almost every sample.
+(each pull goes on past the load to the dynamometer's 30 N), which still separates two pairs
+when both hold a light object's load on almost every sample.
 """
 
 from __future__ import annotations
@@ -136,7 +136,8 @@ def wilcoxon(a: ArrayLike, b: ArrayLike, significance: float = SIGNIFICANCE) -> 
     distribution where it applies, the normal approximation with tie correction past it):
     ``only_a``/``only_b`` count the samples where A's/B's force is the greater, samples of
     equal force (both at the load, both 0) carry no sign and are dropped (Wilcoxon's own
-    rule); the verdict as :func:`mcnemar`'s ("tie": every sample equal)."""
+    rule); the verdict as :func:`mcnemar`'s ("tie": every sample equal), its direction the
+    side of the greater signed-rank sum (not the median difference, which can disagree)."""
     from scipy.stats import wilcoxon as signed_rank
 
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -147,12 +148,16 @@ def wilcoxon(a: ArrayLike, b: ArrayLike, significance: float = SIGNIFICANCE) -> 
     only_a, only_b = int(np.sum(d > 0)), int(np.sum(d < 0))
     if only_a + only_b == 0:
         return Paired(only_a=0, only_b=0, p_value=1.0, verdict="tie")
-    p = float(signed_rank(d[d != 0]).pvalue)
+    from scipy.stats import rankdata
+
+    nonzero = d[d != 0]
+    p = float(signed_rank(nonzero).pvalue)
+    ranks = rankdata(np.abs(nonzero))  # the side of the greater rank sum is the one favoured
+    favours_a = ranks[nonzero > 0].sum() > ranks[nonzero < 0].sum()
     if p >= significance:
         verdict = "no significant difference"
     else:
-        verdict = "better" if np.median(d[d != 0]) > 0 or (
-            np.median(d[d != 0]) == 0 and only_a > only_b) else "worse"
+        verdict = "better" if favours_a else "worse"
     return Paired(only_a=only_a, only_b=only_b, p_value=p, verdict=verdict)
 
 

@@ -141,7 +141,7 @@ def near_any(g: Grasp, others: list[Grasp], distance: float) -> bool:
 
 def returnable(scene: Scene, grasps: list[Grasp]) -> list[bool]:
     """Which grasps the planner may return: the gripper's check accepts them and, with an
-    ``accept`` test (the stability model's rest pose, passed in by the evaluate stage), so does
+    ``accept`` test (the stability model's rest pose, passed in by :func:`tipforge.plan`), so does
     it; the test is asked only of the few grasps about to be returned, and counted."""
     ok = [g.collision_free is not False for g in grasps]
     if scene.accept is None or not any(ok):
@@ -236,15 +236,17 @@ def holding_pool(scene: Scene, grasps: list[Grasp], k: int, distance: float
 def by_holding(grasps: list[Grasp], forces: list[float]) -> list[Grasp]:
     """``grasps`` in the order the realistic planner returns them, each with its holding score
     (``Grasp.holds``, capped at ``HOLD_CAP``): repeatedly, of the grasps left whose score ties
-    the greatest left (within max(1 N, 10 %): ``defaults.forces_tie``), the one of least eq. 12
-    cost. A grasp that holds nothing (no rest pose: 0 N) never comes before one that holds."""
+    the greatest left (within max(1 N, 10 %): ``defaults.forces_tie``), the one of least
+    objective (eq. 12 and the weak centre-of-mass term: the order the plan ranks by fit, so a
+    pool that ties throughout returns the best fit). A grasp that holds nothing (no rest
+    pose: 0 N) never comes before one that holds."""
     left = [(g, min(float(f), HOLD_CAP)) for g, f in zip(grasps, forces, strict=True)]
     out: list[Grasp] = []
     while left:
         top = max(f for _, f in left)
         band = max(TIE_FORCE_ABS, TIE_FORCE_REL * top)
         near = [i for i, (_, f) in enumerate(left) if f >= top - band and (f > 0 or top == 0)]
-        pick = min(near, key=lambda i: left[i][0].cost)
+        pick = min(near, key=lambda i: left[i][0].objective)
         g, f = left.pop(pick)
         out.append(replace(g, holds=f))
     return out

@@ -65,14 +65,18 @@ def physics_object(view: RunView, obj_name: str, pairs: list[str]) -> list[dict[
             rows += physics.check_rows(mesh, obj_name, plan, designs, model, sp, parts=parts)
             continue
         # chosen by holding over a better fit: both pulled in every direction the choice
-        # uses, the passed-over grasp by the model too (on the plan's sampling)
+        # uses, the passed-over grasp by the model too (on the object's mesh sampled with the
+        # plan's seed, as its pull test; a plan made from a scan chose on the scan's points)
         rows += physics.check_rows(mesh, obj_name, plan, designs, model, sp, parts=parts,
                                    directions=DIRECTIONS)
         fit = grasp_from_arrays(plan["best_fit_c1"], plan["best_fit_c2"], plan["best_fit_n1"],
                                 plan["best_fit_n2"], plan["best_fit_pointing"],
                                 bool(plan["best_fit_swapped"]))
-        fit_model = pull_test(mesh, fit, designs[plan["tip_a"]], designs[plan["tip_b"]], sp,
-                              rng=int(plan["seed"])).force
+        try:
+            fit_model = pull_test(mesh, fit, designs[plan["tip_a"]], designs[plan["tip_b"]],
+                                  sp, rng=int(plan["seed"])).force
+        except TipforgeError:  # its pads cannot close on the object: the model holds nothing
+            fit_model = dict.fromkeys(DIRECTIONS, 0.0)
         rows += physics.check_rows(mesh, obj_name, plan, designs, fit_model, sp, parts=parts,
                                    directions=DIRECTIONS, grasp="best fit")
     return rows

@@ -228,11 +228,10 @@ SCHEMAS: dict[str, pa.Schema] = {
             "on to at least the dynamometer's 30 N, so the forces rank pairs past a light "
             "load) with its 95 % "
             "Wilson interval (success_low, success_high), mean and 5th percentile of the minimum "
-            "break force (N; a pull that holds the load stops there), mean RMS height error "
-            "√(γ/2) of the perturbed contacts (mm), and each sample's least break force "
-            "(forces, N: the paired outcomes of the McNemar and Wilcoxon tests against flat); "
-            "the same seed "
-            "per object for every pair (paired).",
+            "break force (N; a pull that holds 30 N, or a heavier load, stops there), mean RMS "
+            "height error √(γ/2) of the perturbed contacts (mm), and each sample's least "
+            "break force (forces, N: the paired outcomes of the McNemar and Wilcoxon tests "
+            "against flat); the same seed per object for every pair (paired).",
     ),
     "physics_check": _schema(
         ("object", pa.string(), False),
