@@ -72,7 +72,12 @@ def test_run_writes_every_table(pipeline_run: PipelineRun):
     assert len(stab) == 6 * len(good)  # six pull directions per feasible grasp
     rob = store.read_table(run_dir, "robustness").to_pandas()
     assert len(rob) == len(good) and rob.success.between(0, 1).all()
-    assert "beats flat-flat" in result.output
+    # the verdict against flat: the least of six directions with the tie band, both paired
+    # robustness tests at the object's load
+    assert "against flat-flat: break force (least of six directions" in result.output
+    assert "McNemar" in result.output and "Wilcoxon" in result.output
+    # robustness holds the object's load (its weight × 2: a few newtons), not 30 N
+    assert (rob.pull < 30.0).all()
     manifest = runs.read_manifest(run_dir)
     design, evaluate, recommend = manifest["stages"]
     assert design["stage"] == "design" and evaluate["stage"] == "evaluate"
