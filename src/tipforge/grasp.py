@@ -58,8 +58,8 @@ class GraspPlan:
     """The planner's answer for one object and fingertip pair.
 
     ``best`` is the grasp the plan returns (None when ``feasible`` is False): the one of least
-    objective, or, with a holding score (the realistic default as the evaluate stage plans),
-    the one of least eq. 12 cost among those that hold the most
+    objective, or, with a holding score (the realistic default of :func:`tipforge.plan`),
+    the one of least objective among those that hold the most
     (:func:`tipforge.top_grasps.by_holding`). ``levels``
     holds per level: lines cast, contact pairs that passed the feasibility tests
     (``feasible_lines``), candidates (pairs × t, ``evaluated``), candidates with enough points
