@@ -37,18 +37,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-#: The paper's dynamometer limit (Fig 12): forces are compared capped there.
-CAP = 30.0
-#: The tie band of a verdict: max(1 N, 10 % of the larger) (docs/design.md); 5 % and 20 % are
-#: printed beside it to show how much the band decides.
-TIE_ABS, TIE_REL, TIE_REL_BESIDE = 1.0, 0.10, (0.05, 0.20)
+from tipforge.defaults import DYNAMOMETER_LIMIT as CAP  # forces are compared capped there
+from tipforge.defaults import TIE_FORCE_REL as TIE_REL
+from tipforge.defaults import forces_tie as tie  # the verdict's band
+
+#: Bands printed beside the verdict's max(1 N, 10 %), to show how much the band decides.
+TIE_REL_BESIDE = (0.05, 0.20)
 PAPER = ("+X", "-X", "+Z", "-Z")
 FLAT = "flat-flat"
-
-
-def tie(a: float, b: float, rel: float = TIE_REL) -> bool:
-    """Whether two capped forces are a tie: within max(1 N, ``rel`` of the larger)."""
-    return abs(a - b) <= max(TIE_ABS, rel * max(a, b))
 
 
 def verdicts(least: dict[tuple[str, str], float], rel: float) -> dict[str, dict[str, int]]:

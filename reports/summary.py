@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from tipforge.app.runview import RunView
-from tipforge.defaults import DYNAMOMETER_LIMIT, TIE_FORCE_ABS, forces_tie
+from tipforge.defaults import DYNAMOMETER_LIMIT, TIE_FORCE_REL, forces_tie
 from tipforge.stability import DIRECTIONS, PAPER_DIRECTIONS
 
 
@@ -28,8 +28,8 @@ def least_break_force(stab: Any) -> Any:
     return pulled.groupby(["object", "pair"]).break_force.min().unstack()
 
 
-def verdict_counts(designed: Any, flat: Any, *, rel: float | None = None) -> tuple[int, int,
-                                                                                      int]:
+def verdict_counts(designed: Any, flat: Any, *, rel: float = TIE_FORCE_REL
+                   ) -> tuple[int, int, int]:
     """(wins, ties, losses) of ``designed`` against ``flat`` forces (N, paired Series),
     compared capped at the dynamometer's 30 N; a tie is within max(1 N, 10 % of the larger)
     (``defaults.forces_tie``), or within max(1 N, ``rel`` of the larger) where given (the
@@ -37,9 +37,7 @@ def verdict_counts(designed: Any, flat: Any, *, rel: float | None = None) -> tup
     wins = ties = losses = 0
     for a, b in zip(np.minimum(designed, DYNAMOMETER_LIMIT), np.minimum(flat, DYNAMOMETER_LIMIT),
                     strict=True):
-        tie = (forces_tie(float(a), float(b)) if rel is None
-               else abs(a - b) <= max(TIE_FORCE_ABS, rel * max(a, b)))
-        if tie:
+        if forces_tie(float(a), float(b), rel):
             ties += 1
         elif a > b:
             wins += 1

@@ -103,10 +103,12 @@ TIE_FORCE_ABS = 1.0
 TIE_FORCE_REL = 0.10
 
 
-def forces_tie(a: float, b: float) -> bool:
-    """Whether two forces (N) are a tie: within max(``TIE_FORCE_ABS``, ``TIE_FORCE_REL`` of
-    the larger)."""
-    return abs(a - b) <= max(TIE_FORCE_ABS, TIE_FORCE_REL * max(a, b))
+def forces_tie(a: float, b: float, rel: float = TIE_FORCE_REL) -> bool:
+    """Whether two forces (N) are a tie: within max(``TIE_FORCE_ABS``, ``rel`` of the larger;
+    the verdict's ``TIE_FORCE_REL`` unless another band is shown beside it)."""
+    return abs(a - b) <= max(TIE_FORCE_ABS, rel * max(a, b))
+
+
 #: Density (kg/m³) that makes a mass of an object's volume where its catalog entry states none:
 #: 1000, water. Solid plastics lie about it (PP 900, ABS 1050, PLA 1240) and so do the filled
 #: containers of everyday object sets (a full can or bottle is mostly water); a hollow or
