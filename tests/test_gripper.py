@@ -20,7 +20,7 @@ from tipforge.planner import Grasp
 from tipforge.printing import BaseSpec
 from tipforge.rays import RayScene
 
-from .geometry import fill, winding_numbers
+from .geometry import body_holds_object, fill, triangles_meet_box, winding_numbers
 
 TIP = TipShape()
 
@@ -125,6 +125,41 @@ def test_collision_free_agrees_with_winding_numbers_on_random_poses():
         for body in g.bodies(grasp(c1, c2, t)):
             assert winding_numbers(box, fill(body, g.tolerance, 0.003)).max() < 0.5
     assert accepted and refused
+
+
+def test_the_tests_overlap_check_agrees_with_sampling():
+    """tests/geometry.py's exact check, against brute force: a triangle meets a box exactly
+    when one of its dense barycentric samples lies in it (up to the samples' spacing), and a
+    body holds the solid whenever a grid point inside it has winding number 1."""
+    rng = np.random.default_rng(3)
+    centre, axes, half = np.zeros(3), np.eye(3), np.array([0.01, 0.02, 0.015])
+    tri = rng.uniform(-0.04, 0.04, size=(400, 1, 3)) + rng.normal(scale=0.01, size=(400, 3, 3))
+    meets = triangles_meet_box(tri, centre, axes, half)
+    u, v = np.meshgrid(np.linspace(0, 1, 81), np.linspace(0, 1, 81))
+    bary = np.stack([u.ravel(), v.ravel()], axis=1)
+    bary = bary[bary.sum(axis=1) <= 1]
+    samples = (tri[:, :1] + bary[None, :, :1] * (tri[:, 1:2] - tri[:, :1])
+               + bary[None, :, 1:] * (tri[:, 2:3] - tri[:, :1]))
+    spacing = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) / 80
+    for grow, want in ((0.0, True), (1.0, False)):
+        inside = np.all(np.abs(samples) <= half + grow * spacing[:, None, None], axis=2).any(1)
+        if want:  # a sample inside: the check never misses it
+            assert meets[inside].all()
+        else:  # the check meets: a sample lies within one spacing of the box
+            assert inside[meets].all()
+    assert 50 < meets.sum() < 350
+    ring = trimesh.creation.torus(major_radius=0.03, minor_radius=0.01, major_sections=24,
+                                  minor_sections=12)
+    held = grid = 0
+    for _ in range(40):
+        body = trimesh.creation.box(extents=rng.uniform(0.005, 0.02, size=3))
+        body.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+        body.apply_translation(rng.uniform(-0.04, 0.04, size=3))
+        exact = body_holds_object(ring, body, 0.0)
+        sampled = bool(winding_numbers(ring, fill(body, 0.0, 0.002)).max() > 0.5)
+        assert exact or not sampled
+        held, grid = held + exact, grid + sampled
+    assert 5 < grid <= held < 40
 
 
 def test_gripper_files(tmp_path):

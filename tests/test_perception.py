@@ -24,7 +24,7 @@ from tipforge.sampling import sample_surface
 from tipforge.scans import ScanSpec, simulate_scan
 from tipforge.truth import judge, true_contacts
 
-from .geometry import fill, winding_numbers
+from .geometry import body_holds_object
 
 TIP = flat(TipShape())
 REALISTIC = PlannerParams(iterations=9, levels=2, gripper=GripperSpec())
@@ -99,10 +99,7 @@ def test_a_two_view_scan_of_a_box_plans_a_grasp_free_of_the_true_box(box, scans)
     # independently of the planner's distance queries: no body holds the true box
     spec = REALISTIC.gripper
     for body in spec.bodies(g):
-        pts = fill(body, spec.tolerance, 0.002)
-        near = (pts >= box.bounds[0]).all(axis=1) & (pts <= box.bounds[1]).all(axis=1)
-        if near.any():
-            assert winding_numbers(box, pts[near]).max() < 0.5
+        assert not body_holds_object(box, body, spec.tolerance)
     # the contacts are on the two faces the cameras saw (x = ±0.02)
     assert np.allclose(np.abs([g.c1[0], g.c2[0]]), 0.02, atol=1e-3)
 

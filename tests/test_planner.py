@@ -28,7 +28,7 @@ from tipforge.top_grasps import grasp_key
 from tipforge.training import catalog_areas
 
 from .conftest import SHARED_MESHES, needs_shared_meshes
-from .geometry import fill, winding_numbers
+from .geometry import body_holds_object, fill, winding_numbers
 
 TIP = TipShape()
 SMALL_PAPER = PlannerParams.paper(iterations=8, levels=2)
@@ -321,17 +321,14 @@ def bowl() -> trimesh.Trimesh:
 
 
 def check_bodies(mesh: trimesh.Trimesh, grasp, spec: GripperSpec) -> None:
-    """The grasp's rigid bodies hold nothing of the object beyond the tolerance, by winding
-    numbers (independent of the planner's distance queries), and its opening is in range."""
+    """The grasp's rigid bodies hold nothing of the object beyond the tolerance, by the
+    triangles' overlap with each shrunk body and a winding number (independent of the
+    planner's distance queries: tests/geometry.py), and its opening is in range."""
     lo, hi = spec.opening_limits()
     assert lo - 1e-12 <= grasp.opening <= hi + 1e-12
     assert grasp.collision_free and grasp.clearance >= -spec.tolerance - 1e-12
     for body in spec.bodies(grasp):
-        pts = fill(body, spec.tolerance, 0.002)
-        box = (pts >= mesh.bounds[0]).all(axis=1) & (pts <= mesh.bounds[1]).all(axis=1)
-        if box.any():
-            w = winding_numbers(mesh, pts[box])
-            assert w.max() < 0.5, f"a body holds the object: winding number {w.max():.3f}"
+        assert not body_holds_object(mesh, body, spec.tolerance), "a body holds the object"
 
 
 @pytest.mark.slow
