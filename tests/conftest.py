@@ -21,11 +21,15 @@ os.environ.setdefault("DO_NOT_TRACK", "1")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
 
 
-#: The suite's rule on this 2-core machine: `make test` from a fresh clone under 15 minutes,
-#: install included (the pytest part is measured here); tests that take longer than SLOW_TEST_S
-#: belong to the "slow" mark, so `make quick` stays quick.
-SUITE_BUDGET_S = 15 * 60
+#: The suite's rule on this 2-core machine: `make test` from a fresh clone under 10 minutes,
+#: install included, of which pytest's part (measured here) at most SUITE_BUDGET_S; tests that
+#: take longer than SLOW_TEST_S belong to the "slow" mark, so `make quick` stays quick, and a
+#: test over SLOW_DOCSTRING_S says in its docstring what it proves that no cheaper test can.
+SUITE_BUDGET_S = 8 * 60
 SLOW_TEST_S = 10.0
+SLOW_DOCSTRING_S = 20.0
+#: The tests on ../shared/meshes (skipped beside a bare clone): their time is reported apart.
+SHARED_MESHES_MARK = "shared_meshes"
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -34,9 +38,23 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     session.config._tipforge_started = time.monotonic()  # type: ignore[attr-defined]
 
 
+def _test_seconds(stats: dict[str, list[Any]]) -> dict[str, tuple[float, bool]]:
+    """Each test's seconds (setup, call and teardown) and whether it uses the shared meshes."""
+    out: dict[str, tuple[float, bool]] = {}
+    for reports in stats.values():  # passed setups and teardowns are filed under ""
+        for r in reports:
+            if not hasattr(r, "duration") or not hasattr(r, "nodeid"):
+                continue
+            seconds, _ = out.get(r.nodeid, (0.0, False))
+            out[r.nodeid] = (seconds + r.duration, SHARED_MESHES_MARK in r.keywords)
+    return out
+
+
 def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
-    """The suite's rule, said at its end: the run against its budget, and any test not marked
-    slow that took longer than SLOW_TEST_S (mark it, or make it quicker)."""
+    """The suite's rule, said at its end: the ten slowest tests, the shared-mesh tests' time
+    apart, any test not marked slow that took longer than SLOW_TEST_S (mark it, or make it
+    quicker), and the run against its budget; over budget, the summary line (pytest's last)
+    says so too."""
     import time
 
     stats = terminalreporter.stats
@@ -44,14 +62,26 @@ def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pyte
                if getattr(r, "when", "") == "call"]
     unmarked = sorted((r for r in reports if r.duration > SLOW_TEST_S
                        and "slow" not in r.keywords), key=lambda r: -r.duration)
+    seconds = _test_seconds(stats)
+    write = terminalreporter.write_line
+    write("suite: the ten slowest tests (setup, call and teardown):")
+    for nodeid, (s, _) in sorted(seconds.items(), key=lambda kv: -kv[1][0])[:10]:
+        write(f"  {s:6.1f} s  {nodeid}")
+    shared = [s for s, on_shared in seconds.values() if on_shared]
+    if shared:
+        write(f"suite: {len(shared)} tests on ../shared/meshes took {sum(shared):.0f} s of test "
+              f"time (over {len(seconds)} tests: {sum(s for s, _ in seconds.values()):.0f} s)")
+    for r in unmarked:
+        write(f"suite: {r.nodeid} took {r.duration:.0f} s and is not marked slow")
     start = getattr(config, "_tipforge_started", None)
     if start is not None:
         elapsed = time.monotonic() - start
-        terminalreporter.write_line(f"suite: {elapsed:.0f} s of its {SUITE_BUDGET_S} s budget "
-                                    f"(pytest's part of make test)")
-    for r in unmarked:
-        terminalreporter.write_line(f"suite: {r.nodeid} took {r.duration:.0f} s and is not "
-                                    f"marked slow")
+        write(f"suite: {elapsed:.0f} s of its {SUITE_BUDGET_S} s budget (pytest's part of make "
+              f"test)")
+        if elapsed > SUITE_BUDGET_S:
+            # a category of its own in the stats: pytest prints it in its last line
+            stats.setdefault(f"s over the suite's {SUITE_BUDGET_S} s budget", []).extend(
+                [None] * int(elapsed - SUITE_BUDGET_S))
 
 
 #: The tests that share the session's pipeline run go to one test worker (``--dist loadgroup``):
@@ -66,9 +96,14 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(pytest.mark.xdist_group(PIPELINE_GROUP))
 
 
-#: The flow tests' evaluations draw 4 robustness samples, not the pipeline's 24: what they test
-#: is the flow (caching, resuming, runners, servers), not the estimate (tests/test_stability.py).
-FLOW_EVALUATE_ARGS = ("--robustness-samples", "4")
+#: The flow tests test the flows (caching, resuming, runners, servers, the command line, the
+#: report), not the model: their evaluations plan in the paper's mode (Algorithm 2 alone, a
+#: setting every user has: ``--planner paper``) with 4 robustness samples, not the pipeline's
+#: 24. The realistic default's choice by holding, its pulls and robustness are tested at unit
+#: level on small objects (tests/test_grasp_planning.py, tests/test_stability.py), and one
+#: end-to-end test runs the default through the flows (tests/test_flows.py, the ephemeral API).
+FLOW_ROBUSTNESS_SAMPLES = 4
+FLOW_EVALUATE_ARGS = ("--planner", "paper", "--robustness-samples", str(FLOW_ROBUSTNESS_SAMPLES))
 
 
 @pytest.fixture
@@ -80,10 +115,12 @@ def shared_meshes_available() -> bool:
     return (SHARED_MESHES / "catalog.csv").is_file()
 
 
-needs_shared_meshes = pytest.mark.skipif(
-    not shared_meshes_available() and not os.environ.get("CI"),
-    reason="../shared/meshes is not beside this checkout",
-)
+def needs_shared_meshes(test: Any) -> Any:
+    """A test on ../shared/meshes: skipped where they are not beside this checkout (run in CI,
+    which must have them), its time reported apart."""
+    skip = pytest.mark.skipif(not shared_meshes_available() and not os.environ.get("CI"),
+                              reason="../shared/meshes is not beside this checkout")
+    return getattr(pytest.mark, SHARED_MESHES_MARK)(skip(test))
 
 
 def free_port() -> int:
@@ -123,6 +160,15 @@ TEST_PREFECT_HOME = ROOT / f".prefect-test{'-' + WORKER if WORKER else ''}"
 EPHEMERAL_PREFECT_HOME = ROOT / f".prefect-test-ephemeral{'-' + WORKER if WORKER else ''}"
 
 
+#: The session server's background services that no test needs (a flow run a test starts is
+#: due at once; nothing schedules, expires, cancels or automates): Prefect's full set kept one
+#: idle server at 14 % of a core here, 3 % without these (the task-run recorder and the event
+#: persister stay; an ephemeral API runs only its own subset, as `make run` does).
+IDLE_SERVICES_OFF = {f"PREFECT_SERVER_SERVICES_{name}_ENABLED": "false" for name in (
+    "SCHEDULER", "LATE_RUNS", "FOREMAN", "TRIGGERS", "PAUSE_EXPIRATIONS", "REPOSSESSOR",
+    "CANCELLATION_CLEANUP")}
+
+
 @pytest.fixture(scope="session")
 def prefect_api(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]]:
     """One real Prefect server on 127.0.0.1 for the whole session (faster than an ephemeral
@@ -147,7 +193,8 @@ def prefect_api(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, 
     server = subprocess.Popen(
         [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host",
          "127.0.0.1", "--port", str(port)],
-        env={**os.environ, **env, "PREFECT_API_URL": ""}, stdout=log, stderr=subprocess.STDOUT)
+        env={**os.environ, **env, **IDLE_SERVICES_OFF, "PREFECT_API_URL": ""}, stdout=log,
+        stderr=subprocess.STDOUT)
     try:
         wait_http(f"http://127.0.0.1:{port}/api/health", 240, server)
         os.environ.update(env)
@@ -206,3 +253,20 @@ def pipeline_run(prefect_api: dict[str, str],
     (run,) = list(runs.glob("run-*"))
     return PipelineRun(run_dir=run, runs_root=runs, benchmark=base / "cat" / "small.yaml",
                        output=result.output, exit_code=result.exit_code)
+
+
+@pytest.fixture(scope="session")
+def designs(prefect_api: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`tipforge design --hops 0` on the shipped training catalog, once per test worker: the
+    run directory of the tests that evaluate designs and need nothing else of a run (so they
+    need not wait on the worker of the session's pipeline run)."""
+    from typer.testing import CliRunner
+
+    from cli import app
+
+    runs = tmp_path_factory.mktemp("designs")
+    result = CliRunner().invoke(app, ["design", "--runs-root", str(runs), "--hops", "0"])
+    assert result.exit_code == 0, result.output
+    (run,) = list(runs.glob("run-*"))
+    return run
+

@@ -211,7 +211,8 @@ def test_a_bug_inside_a_plan_is_an_internal_error_not_bad_input(prefect_api, mon
                      "  - {name: fine, shape: {type: box, extents: [0.034, 0.035, 0.036]}}\n")
     result = CliRunner().invoke(app, ["run", "--runs-root", str(tmp_path / "runs"),
                                       "--benchmark", str(bench), "--pair", "flat-flat",
-                                      "--pair", "I-I", "--robustness-samples", "2"])
+                                      "--pair", "I-I", "--robustness-samples", "2",
+                                      "--planner", "paper"])
     assert result.exit_code == 1, result.output
     (run,) = (tmp_path / "runs").glob("run-*")
     # the bug's traceback is in the run's log (the console shows it too:
@@ -286,7 +287,7 @@ def test_the_package_installs_and_runs_from_anywhere(tmp_path):
     # tested is where the installed command finds its files
     run = subprocess.run([sys.executable, "-c", code, "run", "--pair", "flat-flat", "--hops", "0",
                           "--benchmark", "one.yaml", "--iterations", "3",
-                          "--robustness-samples", "2", "--runs-root",
+                          "--robustness-samples", "2", "--planner", "paper", "--runs-root",
                           str(elsewhere / "runs")], cwd=elsewhere, env=env,
                          capture_output=True, text=True, timeout=1200)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]

@@ -25,6 +25,7 @@ from reports import summary
 from tests.conftest import (
     EPHEMERAL_PREFECT_HOME,
     FLOW_EVALUATE_ARGS,
+    FLOW_ROBUSTNESS_SAMPLES,
     ROOT,
     PipelineRun,
     free_port,
@@ -37,6 +38,13 @@ from tipforge.provenance import input_digest
 pytestmark = pytest.mark.slow
 
 TIPFORGE = str(Path(sys.executable).parent / "tipforge")
+#: The smallest benchmark object: the realistic default's one end-to-end test plans on it.
+ONE_OBJECT = """
+catalog: one
+objects:
+  - name: pill
+    shape: {type: capsule, radius: 0.018, height: 0.04}
+"""
 GOOD_BENCHMARK = """
 catalog: good
 objects:
@@ -47,12 +55,12 @@ objects:
 """
 
 
-def designed_run(pipeline_run: PipelineRun, tmp_path: Path) -> Path:
-    """A new run directory holding the session run's designs (what `tipforge design` makes)."""
+def designed_run(designs: Path, tmp_path: Path) -> Path:
+    """A new run directory holding the worker's designs (what `tipforge design` makes)."""
     run = tmp_path / "runs" / "run-designed"
     run.mkdir(parents=True)
     for name in ("fingertips.parquet", "manifest.json"):
-        shutil.copy(pipeline_run.run_dir / name, run / name)
+        shutil.copy(designs / name, run / name)
     return run
 
 
@@ -172,15 +180,14 @@ def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: P
 # --- resumable: a run killed with SIGKILL and started again ------------------------------------
 
 def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
-        pipeline_run: PipelineRun, prefect_api: dict[str, str], tmp_path: Path):
-    run = designed_run(pipeline_run, tmp_path)
+        designs: Path, prefect_api: dict[str, str], tmp_path: Path):
+    run = designed_run(designs, tmp_path)
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
     # one worker: the objects one after the other, so the kill falls between them
     cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
-           "--pair", "II-III", "--pair", "III-III", "--seed", "11", "--workers", "1",
-           *FLOW_EVALUATE_ARGS]
-    objects, jobs = 2, 2 * 4  # two objects × (I-II, II-III, III-III, flat-flat)
+           "--pair", "II-III", "--seed", "11", "--workers", "1", *FLOW_EVALUATE_ARGS]
+    objects, jobs = 2, 2 * 3  # two objects × (I-II, II-III, flat-flat)
     log = open(tmp_path / "first.log", "w")
     first = subprocess.Popen(cmd, env=prefect_api, stdout=log, stderr=subprocess.STDOUT,
                              start_new_session=True, cwd=ROOT)
@@ -244,10 +251,10 @@ def dask_cluster(prefect_api: dict[str, str], tmp_path: Path) -> Any:
         logs.close()
 
 
-def test_evaluate_on_a_dask_cluster(pipeline_run: PipelineRun, dask_cluster: Any,
+def test_evaluate_on_a_dask_cluster(designs: Path, dask_cluster: Any,
                                     prefect_api: dict[str, str], tmp_path: Path):
     address, client = dask_cluster
-    run = designed_run(pipeline_run, tmp_path)
+    run = designed_run(designs, tmp_path)
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
     result = subprocess.run([TIPFORGE, "evaluate", str(run), "--benchmark", str(bench),
@@ -298,7 +305,8 @@ def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, st
             started = subprocess.run(
                 [str(Path(sys.executable).parent / "prefect"), "deployment", "run",
                  "pipeline/tipforge", "--params", json.dumps({"overrides": {
-                     "evaluate": {"pairs": ["I-II"], "robustness_samples": 4}}})],
+                     "evaluate": {"pairs": ["I-II"], "robustness_samples": FLOW_ROBUSTNESS_SAMPLES,
+                                  "planner": "paper"}}})],
                 env=prefect_api, capture_output=True, text=True, timeout=120)
             assert started.returncode == 0, started.stdout + started.stderr
             (flow_run_id,) = set(re.findall(r"UUID: ([0-9a-f-]{36})", started.stdout))
@@ -395,7 +403,7 @@ def test_plan_task_is_the_stage(pipeline_run: PipelineRun):
     from tipforge.catalog import load_catalog
 
     obj = load_catalog(pipeline_run.benchmark).objects[1]
-    params = evaluation.evaluate_params(iterations=5, robustness_samples=2)
+    params = evaluation.evaluate_params(iterations=5, robustness_samples=2, planner="paper")
     tips = store.load_designs(pipeline_run.run_dir / "fingertips.parquet")
     pairs = [("I", "II"), ("flat", "flat")]
     via_task = plan_object.fn(tips, obj, pairs, params, run_id="x")
@@ -416,30 +424,36 @@ def test_plan_task_is_the_stage(pipeline_run: PipelineRun):
 
 # --- the default: Prefect's ephemeral API, as `make run` uses it -----------------------------
 
-def test_ephemeral_api_run_is_clean_and_offline(pipeline_run: PipelineRun,
-                                                prefect_api: dict[str, str], tmp_path: Path):
-    """No server: the command starts Prefect's ephemeral API itself, in its own home (migrated
-    once, then reused), and a successful run prints progress and the result only: no ERROR
-    line, no traceback, not even from the server stopping at exit."""
+def test_ephemeral_api_run_is_clean_and_offline(prefect_api: dict[str, str], tmp_path: Path):
+    """`make run`'s path, the one end-to-end test of the realistic default (the choice by
+    holding, its pulls and robustness through the flows, the cache and the report; on the
+    smallest object, one pair and the fewest robustness samples): no server, the command
+    starts Prefect's ephemeral API itself, in its own home (migrated once, then reused), and a
+    successful run prints progress and the result only: no ERROR line, no traceback, not even
+    from the server stopping at exit."""
     env = {k: v for k, v in prefect_api.items() if k != "PREFECT_API_URL"}
     env["PREFECT_HOME"] = str(EPHEMERAL_PREFECT_HOME)
-    bench = tmp_path / "good.yaml"
-    bench.write_text(GOOD_BENCHMARK)
+    bench = tmp_path / "one.yaml"
+    bench.write_text(ONE_OBJECT)
     result = subprocess.run([TIPFORGE, "run", "--runs-root", str(tmp_path / "runs"),
                              "--benchmark", str(bench), "--pair", "I-II", "--seed", "5",
-                             "--hops", "0", *FLOW_EVALUATE_ARGS],
+                             "--hops", "0", "--robustness-samples", "2"],
                             env=env, capture_output=True, text=True, cwd=ROOT, timeout=900)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     assert "ERROR" not in output and "Traceback" not in output and "Error" not in output
     assert output.strip().splitlines()[-1].startswith("report: ")
     (run,) = list((tmp_path / "runs").glob("run-*"))
-    check_plan_tables(run, 2 * 2)
-    assert runs.read_manifest(run)["status"] == "completed"
+    plans = check_plan_tables(run, 2)
+    assert (plans.status == "ok").all()
+    # the default's plan columns: the grasp chosen by holding beside the best-fitting one
+    assert plans.holds_n.notna().all() and plans.best_fit_rms_mm.notna().all()
+    manifest = runs.read_manifest(run)
+    assert manifest["status"] == "completed"
+    assert manifest["stages"][1]["parameters"]["planner"]["mode"] == "realistic"
 
 
-def test_sigkill_of_the_command_leaves_no_server_behind(pipeline_run: PipelineRun,
-                                                        prefect_api: dict[str, str],
+def test_sigkill_of_the_command_leaves_no_server_behind(prefect_api: dict[str, str],
                                                         tmp_path: Path):
     """`kill -9` of `tipforge run` while its ephemeral API server runs: the guard stops the
     server, no process of the command survives, and the next read of the run root records the
@@ -509,13 +523,13 @@ def test_a_report_that_cannot_be_written_fails_the_run(pipeline_run: PipelineRun
 
 @pytest.mark.slow
 def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
-        pipeline_run: PipelineRun, prefect_api: dict[str, str], tmp_path: Path):
+        designs: Path, prefect_api: dict[str, str], tmp_path: Path):
     """SIGINT to the command's process group while it plans (what Ctrl-C in a terminal
     sends): it exits at once, planning nothing more, with one line, exit 130, the run and its
     stage recorded interrupted; the same command resumes."""
     import psutil
 
-    run = designed_run(pipeline_run, tmp_path)
+    run = designed_run(designs, tmp_path)
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
     cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
@@ -617,7 +631,7 @@ def test_k_sweep_designs_every_k_on_the_same_areas_and_says_which_holds_most(
         assert not runs_root.exists() or not any(runs_root.iterdir())  # before any work
     result = CliRunner().invoke(app, ["run", "--runs-root", str(runs_root), "--benchmark",
                                       str(tmp_path / "one.yaml"), "--k-sweep", "1..2",
-                                      *FLOW_EVALUATE_ARGS])
+                                      "--hops", "0", *FLOW_EVALUATE_ARGS])
     assert result.exit_code == 0, result.output
     (sweep_dir,) = runs_root.glob("sweep-*")
     table = store.read_table(sweep_dir, "sweep").to_pandas()
@@ -724,7 +738,10 @@ def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
                     "box seen from 1 view": "1 view", "ball scan": "cloud",
                     "damaged scan": "cloud"}
     two = plans.loc[("box seen from 2 views", "flat-flat")]
-    assert two.status == "ok" and two.truth_touched and two.truth_collision_free
+    assert two.status == "ok" and two.truth_touched
+    # the paper's mode models no gripper: no body to check on the truth (the realistic
+    # judge's gripper check: tests/test_perception.py)
+    assert pd_isnull(two.truth_collision_free)
     assert two.truth_shift_mm < 1.0 and not pd_isnull(two.truth_rms_mm)
     one = plans.loc[("box seen from 1 view", "flat-flat")]
     assert one.status == "infeasible"
@@ -732,7 +749,10 @@ def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
     mesh = plans.loc[("box", "flat-flat")]
     assert mesh.truth_rms_mm == mesh.rms_mm and mesh.truth_shift_mm == 0.0
     ball_plan = plans.loc[("ball scan", "flat-flat")]
-    assert ball_plan.status == "ok" and pd_isnull(ball_plan.truth_rms_mm)  # no truth known
+    # planned on its Poisson surface, no truth known (the paper's mode finds no candidate with
+    # enough of this sparse scan's points; the realistic planner's grasp on a sampled cloud:
+    # tests/test_perception.py)
+    assert ball_plan.status in ("ok", "infeasible") and pd_isnull(ball_plan.truth_rms_mm)
     assert "Poisson surface" in ball_plan.message
     for pair in ("I-I", "flat-flat"):
         bad = plans.loc[("damaged scan", pair)]

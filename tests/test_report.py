@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from cli import app
 from reports import build_index, build_report
 from reports.build import BUILD_MARK
-from tests.conftest import EVIL, PipelineRun
+from tests.conftest import EVIL, FLOW_EVALUATE_ARGS, PipelineRun
 from tipforge.app import store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -230,7 +230,7 @@ def test_provenance_names_every_catalog_each_stage_read(run_dir, tmp_path):
         cats[name].write_text(f"catalog: cat-{name}\nobjects:\n  - name: thing-{name}\n"
                               f"    shape: {shape}\n")
         result = CliRunner().invoke(app, ["evaluate", str(run), "--benchmark", str(cats[name]),
-                                          "--pair", "flat-flat"])
+                                          "--pair", "flat-flat", *FLOW_EVALUATE_ARGS])
         assert result.exit_code == 0, result.output
     manifest = runs.read_manifest(run)
     stages = manifest["stages"]

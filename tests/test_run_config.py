@@ -12,7 +12,7 @@ import yaml
 from typer.testing import CliRunner
 
 from cli import app
-from tests.conftest import FLOW_EVALUATE_ARGS, ROOT, PipelineRun
+from tests.conftest import FLOW_ROBUSTNESS_SAMPLES, ROOT, PipelineRun
 from tests.test_flows import flow_runs, task_states
 from tipforge.app import runs
 from tipforge.app.run_config import (
@@ -175,7 +175,8 @@ def test_the_recorded_configuration_makes_the_same_run_again(pipeline_run: Pipel
     assert shown.exit_code == 0, shown.output
     recorded = yaml.safe_load(shown.output)
     assert recorded["benchmark"] == str(pipeline_run.benchmark)
-    assert recorded["evaluate"]["robustness_samples"] == int(FLOW_EVALUATE_ARGS[1])
+    assert recorded["evaluate"]["robustness_samples"] == FLOW_ROBUSTNESS_SAMPLES
+    assert recorded["evaluate"]["planner"] == "paper"
     config = tmp_path / "run.yaml"
     config.write_text(shown.output)
     root = tmp_path / "again"
