@@ -11,11 +11,6 @@ UV := $(TOOLS)/bin/uv
 export UV_PROJECT_ENVIRONMENT := $(CURDIR)/$(VENV)
 export UV_PYTHON_DOWNLOADS := never
 export UV_PYTHON := $(PYTHON)
-# Installed packages compiled to bytecode once, at install: every process (each command, its
-# Prefect server, Dask's workers, the test suite's subprocesses) otherwise compiles the ~2400
-# modules it imports from source where PYTHONDONTWRITEBYTECODE is set (containers, CI): about
-# 7 s per process here (uv's --compile-bytecode).
-export UV_COMPILE_BYTECODE := 1
 
 # Prefect runs offline and keeps its database inside the project (migrated once, not per run).
 export PREFECT_HOME ?= $(CURDIR)/.prefect

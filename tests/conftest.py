@@ -4,6 +4,7 @@ the project (the Makefile sets the same for `make run`)."""
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,13 @@ os.environ.setdefault("PREFECT_HOME", str(ROOT / ".prefect"))
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("DO_NOT_TRACK", "1")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
+# The suite writes the bytecode of what it imports (Python's default) even where the environment
+# says not to (PYTHONDONTWRITEBYTECODE, set in many containers and CI images): the suite starts
+# dozens of processes (commands, Prefect servers, Dask's workers), and each otherwise compiles
+# the ~2400 modules it imports from source, about 7 s a process here. Compiling the whole venv
+# at install instead (uv's --compile-bytecode) cost about 60 s more than it saved.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 
 
 #: The suite's rule on this 2-core machine: `make test` from a fresh clone under 10 minutes,
@@ -36,6 +44,17 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     import time
 
     session.config._tipforge_started = time.monotonic()  # type: ignore[attr-defined]
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
+    """Whether the test has a docstring, carried on its call report (pytest-xdist sends the
+    reports, not the items, to the process that prints the summary)."""
+    report = yield
+    if call.when == "call":
+        doc = getattr(getattr(item, "obj", None), "__doc__", None)
+        report.user_properties.append(("documented", bool(doc and doc.strip())))
+    return report
 
 
 def _test_seconds(stats: dict[str, list[Any]]) -> dict[str, tuple[float, bool]]:
@@ -73,6 +92,10 @@ def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pyte
               f"time (over {len(seconds)} tests: {sum(s for s, _ in seconds.values()):.0f} s)")
     for r in unmarked:
         write(f"suite: {r.nodeid} took {r.duration:.0f} s and is not marked slow")
+    for r in sorted(reports, key=lambda r: -r.duration):
+        if r.duration > SLOW_DOCSTRING_S and not dict(r.user_properties).get("documented", True):
+            write(f"suite: {r.nodeid} took {r.duration:.0f} s and has no docstring saying what "
+                  f"it proves that no cheaper test can")
     start = getattr(config, "_tipforge_started", None)
     if start is not None:
         elapsed = time.monotonic() - start

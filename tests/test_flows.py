@@ -181,6 +181,9 @@ def test_artifacts_show_the_residual_summary_and_link_the_report(pipeline_run: P
 
 def test_killed_evaluate_started_again_finishes_only_the_missing_plans(
         designs: Path, prefect_api: dict[str, str], tmp_path: Path):
+    """`kill -9` of `tipforge evaluate` between its objects, then the same command: the parts
+    saved before the kill come from Prefect's cache and only the missing objects are planned.
+    Only a real process killed on a real server shows what survives a SIGKILL."""
     run = designed_run(designs, tmp_path)
     bench = tmp_path / "good.yaml"
     bench.write_text(GOOD_BENCHMARK)
@@ -253,6 +256,9 @@ def dask_cluster(prefect_api: dict[str, str], tmp_path: Path) -> Any:
 
 def test_evaluate_on_a_dask_cluster(designs: Path, dask_cluster: Any,
                                     prefect_api: dict[str, str], tmp_path: Path):
+    """`--runner dask` against a real scheduler and two worker processes: the plans run on the
+    workers (their task counts), not in the command, and the tables are whole. Only separate
+    processes show that tasks and their inputs travel to a cluster."""
     address, client = dask_cluster
     run = designed_run(designs, tmp_path)
     bench = tmp_path / "good.yaml"
@@ -275,6 +281,10 @@ def test_evaluate_on_a_dask_cluster(designs: Path, dask_cluster: Any,
 
 def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, str],
                                                       tmp_path: Path):
+    """`tipforge serve` registers its deployments with their cron schedule on a real server,
+    and `prefect deployment run` with parameter overrides is executed by the served process
+    into its run root: the path of a scheduled run, which needs the server, the CLI and the
+    served process together."""
     from prefect.client.orchestration import get_client
 
     bench = tmp_path / "good.yaml"
@@ -620,6 +630,9 @@ def test_recommend_refuses_bad_budgets_first_and_answers_again(pipeline_run: Pip
 
 def test_k_sweep_designs_every_k_on_the_same_areas_and_says_which_holds_most(
         prefect_api: dict[str, str], tmp_path: Path):
+    """`tipforge run --k-sweep 1..2`: bad ranges refused before any work, then one run per K on
+    the same training areas (the second K's from the cache), the sweep table and its page.
+    The cache shared across K is a property of the flow runs, seen only through them."""
     (tmp_path / "one.yaml").write_text(
         "catalog: one\nobjects:\n  - name: pill\n"
         "    shape: {type: capsule, radius: 0.018, height: 0.04}\n")
@@ -712,6 +725,10 @@ objects:
 
 def test_evaluate_and_the_report_on_a_catalog_mixing_meshes_and_clouds(
         pipeline_run: PipelineRun, tmp_path: Path):
+    """One benchmark of a mesh, simulated partial scans, a point-cloud file and a damaged one,
+    through `tipforge evaluate`: each object perceived as its entry says, the damaged file
+    fails its own plans only, the report shows perception's cost, and a bad entry is one line
+    that keeps the stored rows. The catalog's formats meet the flows only here."""
     import open3d as o3d
     import trimesh
 

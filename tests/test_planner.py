@@ -494,6 +494,10 @@ BENCHMARK_OBJECTS = {o.name: o for o in load_catalog(shipped_catalog("benchmark"
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(BENCHMARK_OBJECTS))  # one per object: workers balance
 def test_every_benchmark_object_gets_a_collision_free_grasp_with_every_pair(pipeline_tips, name):
+    """The realistic planner on each shipped benchmark object with every pair of the
+    pipeline's fingertips: a grasp, and none of its returned grasps puts a gripper body into
+    the object (the exact check of tests/geometry.py). Whole-benchmark coverage: a regression
+    on one object shows only here."""
     names = ["I", "II", "III"]
     pairs = [(a, b) for i, a in enumerate(names) for b in names[i:]] + [("flat", "flat")]
     spec = PlannerParams().gripper

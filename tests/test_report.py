@@ -140,6 +140,9 @@ MAX_LIVE_SCENES = 6
 
 @pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="chromium is installed by make test")
 def test_report_in_a_real_browser(run_dir, tmp_path):
+    """The pipeline run's report in Debian's chromium (a real browser, offline): every figure
+    draws, nothing is fetched from the network and no script errors; only a browser renders
+    plotly's WebGL and runs the page's scripts, so no cheaper test can see this."""
     home = tmp_path / "home"
     home.mkdir()
 
@@ -179,6 +182,10 @@ def _bytes(run: Path) -> int:
 
 @pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="chromium is installed by make test")
 def test_a_100_object_report_holds_up_in_a_real_browser(large_run, tmp_path):
+    """A 100-object run's report in chromium: it loads, its tables sort, and opening scenes
+    one after another never keeps more live WebGL scenes than MAX_LIVE_SCENES (Chromium keeps
+    at most 16 contexts a page): a limit only a real browser enforces, reached only at this
+    size."""
     home = tmp_path / "home"
     home.mkdir()
     plans = store.read_table(large_run, "plans").to_pandas()
