@@ -1,6 +1,6 @@
 """Independent geometry for tests: generalised winding numbers (inside/outside of a closed
-triangle mesh) computed directly from the solid angles of its triangles, without open3d or
-trimesh's proximity queries."""
+triangle mesh) computed directly from the solid angles of its triangles, and the overlap of
+triangles with a box by separating axes, without open3d or trimesh's proximity queries."""
 
 from __future__ import annotations
 
@@ -84,8 +84,8 @@ def triangles_meet_box(triangles: np.ndarray, centre: np.ndarray, axes: np.ndarr
 def body_holds_object(mesh: trimesh.Trimesh, body: trimesh.Trimesh, shrink: float) -> bool:
     """Whether any of the solid ``mesh`` lies inside the box ``body`` shrunk by ``shrink``:
     a triangle meets the shrunk box, or the box lies wholly inside the solid (its centre's
-    winding number). Exact where the grid of :func:`fill` samples, and independent of the
-    planner's distance queries."""
+    winding number). Exact, where a grid of :func:`fill` points only samples the box, and
+    independent of the planner's distance queries."""
     centre, axes, halves = box_frame(body)
     half = np.maximum(halves - shrink, 0.0)
     tri = np.asarray(mesh.triangles, dtype=np.float64)
