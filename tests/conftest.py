@@ -198,7 +198,6 @@ def prefect_api(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, 
     server per process), a fresh result store (nothing is reused from an earlier session),
     and the environment a subprocess needs to use both. Yields that environment."""
     import subprocess
-    import sys
 
     if "prefect" in sys.modules:  # settings are read when prefect is imported
         pytest.fail("prefect was imported before the prefect_api fixture set its settings")

@@ -633,9 +633,7 @@ def test_k_sweep_designs_every_k_on_the_same_areas_and_says_which_holds_most(
     """`tipforge run --k-sweep 1..2`: bad ranges refused before any work, then one run per K on
     the same training areas (the second K's from the cache), the sweep table and its page.
     The cache shared across K is a property of the flow runs, seen only through them."""
-    (tmp_path / "one.yaml").write_text(
-        "catalog: one\nobjects:\n  - name: pill\n"
-        "    shape: {type: capsule, radius: 0.018, height: 0.04}\n")
+    (tmp_path / "one.yaml").write_text(ONE_OBJECT)
     runs_root = tmp_path / "runs"
     for args, says in ((["--k-sweep", "3..2"], "low ≤ high"),
                        (["--k-sweep", "1..2", "--k", "2"], "design.k (--k) cannot be set with it")):
