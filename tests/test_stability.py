@@ -462,3 +462,32 @@ def test_a_groove_on_a_chord_that_misses_the_cylinders_axis_centres_it():
     for d in ("+Y", "-Y"):
         assert 0.75 * closed < r.force[d] < 1.10 * closed
         assert r.force[d] > 1.15 * flat_pull.force[d]
+
+
+def test_pulls_that_need_only_the_least_force_stop_early_and_give_the_same_least(designs):
+    """Where only a grasp's least break force is wanted (robustness, the planner's choice), a
+    pull stops once it resists the least peak of its grasp's finished pulls: each grasp's
+    least force is the full pulls' to rounding and every other direction's is a lower bound at
+    or above it. Six grasps stacked as robustness stacks them: perturbations of an edge grasp
+    with a groove (it holds the cap in every direction) and with flat pads, and a box face
+    with flat pads."""
+    from tipforge.equilibrium import Holds
+    from tipforge.robustness import _perturbed
+    from tipforge.stability import break_forces, hold, pull_directions
+
+    params = StabilityParams()
+    held = []
+    for tips, mesh, grasp, count in (((designs["groove"],) * 2, BAR, EDGE_GRASP, 1),
+                                     ((FLAT, FLAT), BAR, EDGE_GRASP, 2),
+                                     ((FLAT, FLAT), BOX, BOX_GRASP, 2)):
+        for moved, mu in _perturbed(grasp, perturbations(count, 4)):
+            held.append(hold(mesh, moved, *tips, params, np.random.default_rng(0), None, mu))
+    dirs = np.stack([pull_directions(h) for h in held])
+    full, _, _ = break_forces(Holds(held), dirs, params, hold_at=30.0)
+    least, _, _ = break_forces(Holds(held), dirs, params, hold_at=30.0, least=True)
+    assert np.allclose(least.min(axis=1), full.min(axis=1), rtol=1e-9, atol=1e-12)
+    assert np.all(least >= least.min(axis=1, keepdims=True) - 1e-12)
+    assert np.all(least <= full + 1e-9)  # stopped early: never past the full pull's peak
+    stopped = least < full - 1e-6
+    assert stopped.any()  # the early stop happened, so the equality above tests something
+    assert (full.min(axis=1) < 30.0).sum() >= 3  # grasps whose least pull broke below the cap

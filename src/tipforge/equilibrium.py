@@ -439,15 +439,19 @@ def pull_steps(travel: float, steps: int) -> FloatArray:
 
 
 def follow(hs: Holds, gid: np.ndarray, rest: FloatArray, g: FloatArray, travel: float,
-           steps: int, hold_at: float = np.inf) -> Path:
+           steps: int, hold_at: float = np.inf, least: bool = False) -> Path:
     """Resistance along the pulls ``g`` (P, 6: a unit force direction in its first three
     coordinates, or a unit torque axis in its last three) of grasps ``gid`` (P,) from their rest
     poses (P, 6), followed by ``travel`` (m, of arc at the pad's length for a torque) in
     ``steps``, the other five degrees of freedom in equilibrium at every step (stability module
     doc, "Pull"). A step that finds no equilibrium is halved (``HALVINGS`` times) before the pull
-    is taken to have left; a pull whose resistance reaches ``hold_at`` (N) stops (it holds)."""
+    is taken to have left; a pull whose resistance reaches ``hold_at`` (N) stops (it holds).
+    With ``least``, only each grasp's least peak over its pulls is wanted: a pull also stops
+    once its resistance reaches the least peak among its grasp's finished pulls (it cannot be
+    the least), so every grasp's least peak is the one the full pulls give, and the other
+    peaks are lower bounds."""
     basis = complement(g)
-    state = _PathState(len(g))
+    state = _PathState(len(g), hold_at, gid if least else None)
     for s in pull_steps(travel, steps):
         for _ in range(HALVINGS + 1):
             rows = np.flatnonzero(state.alive & (state.reached < s))
@@ -459,10 +463,11 @@ def follow(hs: Holds, gid: np.ndarray, rest: FloatArray, g: FloatArray, travel: 
             angle = np.linalg.norm(got.x[:, 3:] - rest[rows, 3:], axis=1) / hs.length
             ok = got.converged & (angle <= PULL_ANGLE)
             resist = -np.einsum("pk,pk->p", residual(hs, got.w), g[rows])
-            state.accept(rows[ok], target[ok], got.z[ok], resist[ok], angle[ok], hold_at)
+            state.accept(rows[ok], target[ok], got.z[ok], resist[ok], angle[ok])
             bad = rows[~ok]  # halve towards the last equilibrium
             state.trying[bad] = 0.5 * (state.reached[bad] + target[~ok])
         state.alive &= state.reached >= s  # no equilibrium within the halvings: it left
+        state.bound_by_finished()
     return Path(resistance=state.resistance(), peak=np.maximum(state.peak, 0.0),
                 turn=state.turn)
 
@@ -470,7 +475,9 @@ def follow(hs: Holds, gid: np.ndarray, rest: FloatArray, g: FloatArray, travel: 
 class _PathState:
     """Where each pull of :func:`follow` has got to."""
 
-    def __init__(self, count: int) -> None:
+    def __init__(self, count: int, hold_at: float, groups: np.ndarray | None) -> None:
+        self.hold_at = np.full(count, float(hold_at))
+        self.groups = groups
         self.z = np.zeros((count, 5))
         self.reached = np.zeros(count)
         self.trying = np.zeros(count)
@@ -480,13 +487,23 @@ class _PathState:
         self.history: list[tuple[np.ndarray, FloatArray]] = []
 
     def accept(self, rows: np.ndarray, at: FloatArray, z: FloatArray, resist: FloatArray,
-               angle: FloatArray, hold_at: float) -> None:
+               angle: FloatArray) -> None:
         self.reached[rows], self.z[rows], self.trying[rows] = at, z, 0.0
         higher = resist > self.peak[rows]
         self.peak[rows[higher]] = resist[higher]
         self.turn[rows[higher]] = angle[higher]
         self.history.append((rows, resist))
-        self.alive[rows[resist >= hold_at]] = False
+        self.alive[rows[resist >= self.hold_at[rows]]] = False
+
+    def bound_by_finished(self) -> None:
+        """With groups, each pull of a group stops at the least peak of its finished pulls."""
+        if self.groups is None or self.alive.all():
+            return
+        done = ~self.alive
+        least = np.full(int(self.groups.max()) + 1, np.inf)
+        np.minimum.at(least, self.groups[done], np.maximum(self.peak[done], 0.0))
+        self.hold_at = np.minimum(self.hold_at, least[self.groups])
+        self.alive &= ~(self.peak >= self.hold_at)
 
     def resistance(self) -> list[FloatArray]:
         """Each pull's resistance at every equilibrium it reached, in order (N)."""

@@ -218,7 +218,9 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     stops there reads), and below it the forces still rank two pairs where both hold a light
     object's load (the Wilcoxon test). The default load is the dynamometer limit; the evaluate
     stage states the object's own (its weight × the safety factor). Every sample's grasp is
-    settled and pulled in one batch (:class:`tipforge.equilibrium.Holds`)."""
+    settled and pulled in one batch (:class:`tipforge.equilibrium.Holds`), and a sample's pull
+    also stops once it resists the least of that sample's finished pulls, which leaves its
+    least force as it is (``least`` of :func:`tipforge.stability.break_forces`)."""
     params = params or StabilityParams()
     g = as_grasp(grasp)
     seed = None if rng is None or isinstance(rng, np.random.Generator) else int(rng)
@@ -241,7 +243,7 @@ def robustness(mesh: trimesh.Trimesh, grasp: Any, tip_a: Design, tip_b: Design,
     if held:
         dirs = np.stack([pull_directions(h) for h in held])
         stop = max(float(pull), DYNAMOMETER_LIMIT) if stop_at is None else float(stop_at)
-        f, _, _ = break_forces(Holds(held), dirs, params, hold_at=stop)
+        f, _, _ = break_forces(Holds(held), dirs, params, hold_at=stop, least=True)
         forces[which] = f.min(axis=1)
         resid[which] = [_residual(h, targets, on1) for h in held]
     held_count = int(np.sum(forces >= pull))

@@ -252,10 +252,13 @@ def hold(mesh_or_cloud: trimesh.Trimesh | PointCloud, g: GraspSpec, tip_a: Desig
 
 
 def break_forces(hs: Holds, directions: FloatArray, params: StabilityParams,
-                 hold_at: float = np.inf) -> tuple[FloatArray, list[Settling], FloatArray]:
+                 hold_at: float = np.inf, least: bool = False
+                 ) -> tuple[FloatArray, list[Settling], FloatArray]:
     """Break forces (N) of every grasp of ``hs`` in its pull directions (G, D, 3, world) from
     its rest pose, the settlings, and the turn at each break (rad), (G, D) each; a grasp with
-    no rest pose holds nothing. ``hold_at``: a pull that resists this load stops there."""
+    no rest pose holds nothing. ``hold_at``: a pull that resists this load stops there. With
+    ``least`` only each grasp's least force over its directions is exact (the others are
+    lower bounds at or above it: :func:`tipforge.equilibrium.follow`)."""
     rests = settle(hs)
     hs = relax_friction(hs, rests)
     count, dirs = len(hs), directions.shape[1]
@@ -265,7 +268,8 @@ def break_forces(hs: Holds, directions: FloatArray, params: StabilityParams,
         gid = np.repeat(held, dirs)
         g = np.concatenate([directions[held].reshape(-1, 3), np.zeros((len(gid), 3))], axis=1)
         rest = np.stack([rests[i].x for i in gid])
-        path = follow(hs, gid, rest, g, params.max_displacement, int(params.steps), hold_at)
+        path = follow(hs, gid, rest, g, params.max_displacement, int(params.steps), hold_at,
+                      least)
         forces[held] = path.peak.reshape(len(held), dirs)
         turns[held] = path.turn.reshape(len(held), dirs)
     return forces, rests, turns
@@ -371,15 +375,16 @@ class Holding:
     def forces(self, grasps: list[Any], cap: float = DYNAMOMETER_LIMIT) -> list[float]:
         """How much each grasp holds (N): its least break force over the six directions of
         :data:`DIRECTIONS` (in a top-down pick gravity pulls along the pointing, ±Y^F, which
-        the paper's four leave out), each pull stopped once it holds ``cap``; 0 for a grasp
-        with no rest pose or whose pads cannot close. Every grasp is settled and pulled in
-        one batch (the planner's choice by holding); equal, grasp by grasp, to
-        :func:`pull_test` on the same sampling (tested)."""
+        the paper's four leave out), each pull stopped once it holds ``cap`` or the least of its
+        grasp's finished pulls (``least`` of :func:`break_forces`); 0 for a grasp with no rest
+        pose or whose pads cannot close. Every grasp is settled and pulled in one batch (the
+        planner's choice by holding); equal, grasp by grasp, to :func:`pull_test` on the same
+        sampling (tested)."""
         held, where = self._holds(grasps)
         out = [0.0] * len(grasps)
         if held:
             dirs = np.stack([pull_directions(h) for h in held])
-            f, _, _ = break_forces(Holds(held), dirs, self.params, hold_at=cap)
+            f, _, _ = break_forces(Holds(held), dirs, self.params, hold_at=cap, least=True)
             for i, row in zip(where, f, strict=True):
                 out[i] = float(min(row.min(), cap))
         return out
