@@ -50,12 +50,14 @@ def _sample(table: FloatArray, offset: int, nx: int, ny: int, ox: float, oy: flo
 
 
 @njit(cache=True, inline="always")
-def _meet(q: FloatArray, t: FloatArray, tip: FloatArray, anchor: FloatArray, table: FloatArray,
-          offset: int, nx: int, ny: int, ox: float, oy: float, cell: float, cos_min: float,
-          slope_min: float, geo: FloatArray) -> bool:  # pragma: no cover - compiled
-    """One element's column meeting the moved object (pads.Grip.meet): writes (δ, point z,
-    normal (3), cos, slip (3)) into ``geo``; False off the object."""
-    dx, dy, dz = tip[0] - t[0], tip[1] - t[1], tip[2] - t[2]
+def _meet(q: FloatArray, t: FloatArray, tips: FloatArray, anchors: FloatArray, i: int,
+          table: FloatArray, offset: int, nx: int, ny: int, ox: float, oy: float, cell: float,
+          cos_min: float, slope_min: float, geo: FloatArray) -> bool:  # pragma: no cover
+    """Element ``i``'s column (``tips``, ``anchors`` (E, 3): its pad's) meeting the moved object
+    (pads.Grip.meet): writes (δ, point z, normal (3), cos, slip (3)) into ``geo[i]``; False off
+    the object. Scalars in and out, no array view per element (measured: a fifth faster)."""
+    tx, ty, tz = tips[i, 0], tips[i, 1], tips[i, 2]
+    dx, dy, dz = tx - t[0], ty - t[1], tz - t[2]
     u0x = dx * q[0, 0] + dy * q[1, 0] + dz * q[2, 0]
     u0y = dx * q[0, 1] + dy * q[1, 1] + dz * q[2, 1]
     u0z = dx * q[0, 2] + dy * q[1, 2] + dz * q[2, 2]
@@ -76,17 +78,17 @@ def _meet(q: FloatArray, t: FloatArray, tip: FloatArray, anchor: FloatArray, tab
     n0 = q[0, 0] * nu0 + q[0, 1] * nu1 + q[0, 2] * nu2
     n1 = q[1, 0] * nu0 + q[1, 1] * nu1 + q[1, 2] * nu2
     n2 = q[2, 0] * nu0 + q[2, 1] * nu1 + q[2, 2] * nu2
-    pz = tip[2] + lam
-    a0, a1, a2 = anchor[0], anchor[1], anchor[2]
-    s0 = q[0, 0] * a0 + q[0, 1] * a1 + q[0, 2] * a2 + t[0] - tip[0]
-    s1 = q[1, 0] * a0 + q[1, 1] * a1 + q[1, 2] * a2 + t[1] - tip[1]
+    pz = tz + lam
+    a0, a1, a2 = anchors[i, 0], anchors[i, 1], anchors[i, 2]
+    s0 = q[0, 0] * a0 + q[0, 1] * a1 + q[0, 2] * a2 + t[0] - tx
+    s1 = q[1, 0] * a0 + q[1, 1] * a1 + q[1, 2] * a2 + t[1] - ty
     s2 = q[2, 0] * a0 + q[2, 1] * a1 + q[2, 2] * a2 + t[2] - pz
     dot = s0 * n0 + s1 * n1 + s2 * n2
-    geo[0] = -lam
-    geo[1] = pz
-    geo[2], geo[3], geo[4] = n0, n1, n2
-    geo[5] = max(n2, cos_min)
-    geo[6], geo[7], geo[8] = s0 - dot * n0, s1 - dot * n1, s2 - dot * n2
+    geo[i, 0] = -lam
+    geo[i, 1] = pz
+    geo[i, 2], geo[i, 3], geo[i, 4] = n0, n1, n2
+    geo[i, 5] = max(n2, cos_min)
+    geo[i, 6], geo[i, 7], geo[i, 8] = s0 - dot * n0, s1 - dot * n1, s2 - dot * n2
     return True
 
 
@@ -175,7 +177,7 @@ def _retraction(ks: FloatArray, ws: FloatArray, grip_force: float, geo: FloatArr
         extra = 0.0
         for p in range(2):
             for i in range(geo.shape[1]):
-                if ok[p, i]:
+                if ok[p, i] and geo[p, i, 0] > r:  # out of contact an element adds nothing
                     _, _, fz, _, load = _element(geo[p, i], r, k[p], kt[p], s[p], area[p], mu,
                                                  core)
                     extra += fz - load
@@ -200,7 +202,7 @@ def _add_wrench(geo: FloatArray, ok: np.ndarray, r: float, frames: FloatArray,
         f = frames[p]
         c = centres[p]
         for i in range(geo.shape[1]):
-            if not ok[p, i]:
+            if not (ok[p, i] and geo[p, i, 0] > r):  # out of contact an element adds nothing
                 continue
             fx, fy, fz, _, load = _element(geo[p, i], r, k[p], kt[p], s[p], area[p], mu, core)
             loads[p] += load
@@ -247,10 +249,12 @@ def wrench_kernel(x: FloatArray, gid: np.ndarray, length: float, com: FloatArray
             q = f.T @ rot @ f
             arm = centres[g, p] - com[g]
             t = f.T @ (rot @ arm - arm + x[b, :3])
+            pad_tips, pad_anchors, pad_geo = tips[g, p], anchors[g, p], geo[p]
+            off, pnx, pny, ox, oy = (offset[g, p], nx[g, p], ny[g, p], origin[g, p, 0],
+                                     origin[g, p, 1])
             for i in range(e):
-                ok[p, i] = _meet(q, t, tips[g, p, i], anchors[g, p, i], table, offset[g, p],
-                                 nx[g, p], ny[g, p], origin[g, p, 0], origin[g, p, 1], cell,
-                                 cos_min, slope_min, geo[p, i])
+                ok[p, i] = _meet(q, t, pad_tips, pad_anchors, i, table, off, pnx, pny, ox, oy,
+                                 cell, cos_min, slope_min, pad_geo)
         m = _opening_knots(geo, ok, k[g], s[g], area[g], core, knots, weights)
         r, reached = _retraction(knots[:m], weights[:m], grip_force, geo, ok, k[g], kt[g], s[g],
                                  area[g], mu[g], core)
