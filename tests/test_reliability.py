@@ -235,9 +235,13 @@ def test_disk_full_is_one_line_and_keeps_what_is_stored(pipeline_run: PipelineRu
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("damage", ["truncated", "random bytes", "empty", "another table"])
+@pytest.mark.parametrize("damage", ["truncated", "random bytes", "empty", "another table",
+                                    "repeated rows"])
 def test_corrupt_tables_are_one_line_naming_the_file(pipeline_run: PipelineRun, tmp_path,
                                                      damage):
+    """Each damage of a run's plans table is refused in one line naming the file, and the
+    report already written stays as it was; a table whose rows repeat a key (every row twice)
+    passes the schema and is refused naming the key."""
     run = tmp_path / pipeline_run.run_dir.name
     shutil.copytree(pipeline_run.run_dir, run)
     target = run / "plans.parquet"
@@ -248,14 +252,21 @@ def test_corrupt_tables_are_one_line_naming_the_file(pipeline_run: PipelineRun, 
         target.write_bytes(np.random.default_rng(0).bytes(len(data)))
     elif damage == "empty":
         target.write_bytes(b"")
-    else:
+    elif damage == "another table":
         shutil.copy(run / "elbow.parquet", target)
+    else:
+        table = pq.read_table(target)
+        pq.write_table(pa.concat_tables([table, table]), target)
+    report = (run / "report.html").read_bytes()
     result = runner.invoke(app, ["report", str(run)])
     assert result.exit_code == 2
     line = _one_line_error(result.output)
     assert str(target) in line
+    assert (run / "report.html").read_bytes() == report
     if damage == "another table":
         assert "plans" in line and pq.read_table(target).num_rows > 0
+    if damage == "repeated rows":
+        assert "rows repeat the key (benchmark, object, pair)" in line and "(2 rows)" in line
 
 
 def test_store_errors_are_tipforge_errors():
@@ -400,6 +411,32 @@ def test_export_into_a_file_is_one_line(tmp_path):
         assert result.exit_code == 2, result.output
         assert f"expected a directory, but {out} is a file" in _one_line_error(result.output)
     assert out.read_text() == "keep"
+
+
+@pytest.mark.parametrize("renamed", ["../../../../escaped/EVIL", "/escaped/ABSEVIL", "II"])
+def test_export_never_writes_outside_out_whatever_the_table_names(tmp_path, renamed):
+    """A fingertip renamed in fingertips.parquet (a path that climbs out, an absolute path, or
+    another primitive's name) is refused in one line naming the table and the name, exit 2,
+    and nothing is written anywhere: names read back from a table become file names."""
+    from tipforge.app import designing
+    from tipforge.fingertip import flat
+
+    params = designing.DesignParams()
+    run = tmp_path / "run"
+    store.write_table(run, "fingertips", store.rows_table("fingertips", [
+        store.fingertip_row("I", 0, flat(params.tip), 0),
+        store.fingertip_row("flat", None, flat(params.tip), 0)]))
+    table = pq.read_table(run / "fingertips.parquet")
+    names = table.column("fingertip").to_pylist()
+    pq.write_table(table.set_column(0, "fingertip", pa.array([renamed, names[1]])),
+                   run / "fingertips.parquet")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["export", str(run), "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    line = _one_line_error(result.output)
+    assert "fingertips.parquet" in line and repr(renamed) in line and "'I'" in line
+    assert not out.exists() and not (tmp_path / "escaped").exists()
+    assert not Path("/escaped").exists()
 
 
 def test_a_report_never_writes_over_an_index_it_did_not_write(tmp_path):

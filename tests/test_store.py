@@ -6,6 +6,7 @@ import pyarrow as pa
 import pytest
 
 from tipforge.app import store
+from tipforge.app.schemas import KEYS
 from tipforge.catalog import load_catalog, shipped_catalog
 from tipforge.contact import TipShape
 from tipforge.errors import StoreError
@@ -116,3 +117,29 @@ def test_fingertips_table_round_trip(tmp_path, training_areas):
     assert np.array_equal(again.control, d.control)
     assert again.tip == tip and again.objective == d.objective
 
+
+
+def test_a_table_whose_rows_repeat_a_key_is_refused_on_reading_and_never_written(tmp_path):
+    """Every row of a table has a key of its own (tipforge.app.schemas.KEYS): a file whose
+    rows repeat one is refused on reading in one line naming the table, the key's columns and
+    the repeated value; a table with a repeated key is never written (that is a bug: what is
+    written comes from tables checked on reading) and the stored one is kept."""
+    import pyarrow.parquet as pq
+
+    g = np.ones((3, 3)) - np.eye(3)
+    path = store.write_table(tmp_path, "differences", store.differences_table(g))
+    before = path.read_bytes()
+    table = store.read_table(tmp_path, "differences")
+    twice = pa.concat_tables([table, table.slice(2, 1)])
+    with pytest.raises(ValueError, match="repeats a key: i=1, j=0"):
+        store.write_table(tmp_path, "differences", twice)
+    assert path.read_bytes() == before
+    pq.write_table(twice, path)
+    with pytest.raises(StoreError) as info:
+        store.read_table(tmp_path, "differences")
+    message = str(info.value)
+    assert "\n" not in message and str(path) in message
+    assert "rows repeat the key (i, j): i=1, j=0 (2 rows)" in message
+    # every table the store knows has a key, but plan_points (two lines may share a contact)
+    assert set(store.SCHEMAS) - set(KEYS) == {"plan_points"}
+    assert all(set(k) <= set(store.SCHEMAS[n].names) for n, k in KEYS.items())

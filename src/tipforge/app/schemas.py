@@ -346,3 +346,22 @@ ADDED_COLUMNS = {
     "robustness": ("success_low", "success_high", "forces", "benchmark"),
     "physics_check": ("benchmark", "grasp"),
 }
+
+#: The columns that identify a row of a table: no two rows of a table share them (a table
+#: whose rows repeat a key is refused on reading, naming the key). ``plan_points`` has none:
+#: two feasible lines may share a contact.
+KEYS: dict[str, tuple[str, ...]] = {
+    "contact_areas": ("area_id",),
+    "differences": ("i", "j"),
+    "elbow": ("k",),
+    "primitives": ("area_id",),
+    "fingertips": ("fingertip",),
+    "design_residuals": ("area_id", "surface"),
+    "plans": ("benchmark", "object", "pair"),
+    "stability": ("benchmark", "object", "pair", "direction"),
+    "robustness": ("benchmark", "object", "pair"),
+    "physics_check": ("benchmark", "object", "pair", "grasp", "direction"),
+    "coverage": ("object", "pair"),
+    "recommendation": ("question", "mounts", "prints", "method", "asked"),
+    "sweep": ("k", "prints"),
+}

@@ -26,9 +26,10 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from tipforge.app.schemas import ADDED_COLUMNS, DERIVED_COLUMNS, POINTS, SCHEMAS, VEC3
+from tipforge.app.schemas import ADDED_COLUMNS, DERIVED_COLUMNS, KEYS, POINTS, SCHEMAS, VEC3
 from tipforge.atomic import write_atomic
 from tipforge.checks import FloatArray
 from tipforge.contact import rms_mm
@@ -69,12 +70,29 @@ def check_table(name: str, table: pa.Table) -> pa.Table:
     return table.replace_schema_metadata(schema.metadata)
 
 
+def repeated_key(name: str, table: pa.Table) -> str:
+    """The first key (:data:`tipforge.app.schemas.KEYS`) that two rows of ``table`` (checked
+    as table ``name``) share, as ``column=value`` text; "" when every row's key is its own."""
+    keys = KEYS.get(name)
+    if not keys or table.num_rows < 2:
+        return ""
+    counts = table.select(list(keys)).group_by(list(keys)).aggregate([([], "count_all")])
+    repeated = counts.filter(pc.greater(counts.column("count_all"), 1))
+    if not repeated.num_rows:
+        return ""
+    first = repeated.slice(0, 1).to_pylist()[0]
+    return ", ".join(f"{k}={first[k]!r}" for k in keys) + f" ({first['count_all']} rows)"
+
+
 def write_table(run_dir: str | Path, name: str, table: pa.Table,
                 schema: str | None = None) -> Path:
     """Validate ``table`` against its schema and write ``run_dir/name.parquet`` atomically.
 
     ``schema`` names the schema when the file name differs (per-task part files)."""
     checked = check_table(schema or name, table)
+    repeated = repeated_key(schema or name, checked)
+    if repeated:  # the tables written are made here, from tables checked on reading: a bug
+        raise ValueError(f"table {schema or name!r} to write repeats a key: {repeated}")
     return write_atomic(Path(run_dir) / f"{name}.parquet",
                         lambda tmp: pq.write_table(checked, tmp))
 
@@ -91,9 +109,28 @@ def read_table(run_dir: str | Path, name: str, schema: str | None = None) -> pa.
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise StoreError(f"{path}: not a readable Parquet table: {str(exc)[:200]}") from None
     try:
-        return check_table(schema or name, table)
+        table = check_table(schema or name, table)
     except StoreError as exc:
         raise StoreError(f"{path}: {exc}") from None
+    repeated = repeated_key(schema or name, table)
+    if repeated:
+        raise StoreError(f"{path}: table {schema or name!r}: rows repeat the key "
+                         f"({', '.join(KEYS[schema or name])}): {repeated}")
+    if (schema or name) == "fingertips":
+        check_fingertip_names(table, path)
+    return table
+
+
+def check_fingertip_names(table: pa.Table, path: Path) -> None:
+    """Every fingertip of a ``fingertips`` table is named as tipforge names it (its
+    primitive's :func:`fingertip_name`, or "flat" without one): names read back become file
+    names (``tipforge export``), so a renamed row such as ``../../x`` is refused, naming it."""
+    for row in table.select(["fingertip", "primitive"]).to_pylist():
+        name, primitive = row["fingertip"], row["primitive"]
+        want = "flat" if primitive is None else fingertip_name(int(primitive))
+        if name != want:
+            raise StoreError(f"{path}: table 'fingertips': fingertip {name[:80]!r} of "
+                             f"primitive {primitive} should be named {want!r}")
 
 
 def read_table_at(path: str | Path, schema: str) -> pa.Table:
