@@ -43,6 +43,10 @@ def serve(
     """
     with command():
         prefect_environment(verbose)
+        from flows.serve import check_options
+
+        run_dir = str(evaluate_run_dir.resolve()) if evaluate_run_dir else None
+        check_options(cron, evaluate_cron, run_dir)  # bad options first, before the server
         if not os.environ.get("PREFECT_API_URL"):
             raise TipforgeError("tipforge serve needs a running Prefect server: start one with "
                                 "`make server` and export PREFECT_API_URL=http://127.0.0.1:4200"
@@ -59,6 +63,5 @@ def serve(
                                     .resolve()))
         root = str(Path(runs_root).resolve()) if "://" not in runs_root else runs_root
         serve_deployments(cron=cron, evaluate_cron=evaluate_cron,
-                          evaluate_run_dir=(str(evaluate_run_dir.resolve())
-                                            if evaluate_run_dir else None),
+                          evaluate_run_dir=run_dir,
                           config=cfg.as_mapping(), runs_root=root)

@@ -604,6 +604,7 @@ def test_recommend_refuses_bad_budgets_first_and_answers_again(pipeline_run: Pip
     before = runs.read_manifest(run, settle=False)
     designs = [n for n in store.fingertip_names(run / "fingertips.parquet") if n != "flat"]
     for args, says in ((["--mounts", "0"], "expected mounts an integer ≥ 1, got 0"),
+                       (["--mounts", "1000000000000"], "expected mounts at most the "),
                        (["--print", str(len(designs) + 1)], "expected prints at most the "
                                                             f"{len(designs)} designs"),
                        (["--load", "-1"], "expected the load (N) a finite number > 0"),

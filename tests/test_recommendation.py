@@ -122,6 +122,9 @@ def test_prints_of_zero_leave_only_the_flat_pair():
     (True, None, "expected mounts an integer ≥ 1, got True"),
     (None, -1, "expected prints an integer ≥ 0, got -1"),
     (None, 3, "expected prints at most the 2 designs (I, II), got 3"),
+    (7, None, "expected mounts at most the 6 pairs of the fingertips (I, II, flat), got 7"),
+    (10**12, None, "expected mounts at most the 6 pairs of the fingertips (I, II, flat), got "
+                   "1000000000000"),
 ])
 def test_bad_budgets_are_one_line(mounts, prints, message):
     with pytest.raises(RecommendationError) as err:

@@ -612,3 +612,24 @@ def test_a_binary_or_non_utf8_yaml_file_is_one_line(tmp_path, content):
         assert result.exit_code == 2, result.output
         line = _one_line_error(result.output)
         assert str(f) in line and ("not a UTF-8 text file" in line or "not a text file" in line)
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["--cron", "not a cron"], "--cron: expected a cron schedule of five fields such as "
+                               "'0 2 * * *', got 'not a cron' (Invalid cron string"),
+    (["--cron", "H 2 * * *"], "--cron: expected a cron schedule"),
+    (["--evaluate-cron", "0 3 * * 7x"], "--evaluate-cron: expected a cron schedule"),
+    (["--evaluate-cron", "0 3 * * *"], "needs the run whose designs it evaluates"),
+    (["--evaluate-run-dir", "{missing}"], "expected a run directory with fingertip designs, "
+                                          "but {missing}/fingertips.parquet is not there"),
+])
+def test_serve_refuses_bad_options_first_in_one_line(tmp_path, monkeypatch, args, says):
+    """`tipforge serve`'s schedules and its evaluate run are checked before any server is
+    asked (here none is set: that error would come next), one line, exit 2, nothing made."""
+    monkeypatch.delenv("PREFECT_API_URL", raising=False)
+    missing = str(tmp_path / "nonexistent")
+    args = [a.format(missing=missing) for a in args]
+    result = runner.invoke(app, ["serve", *args])
+    assert result.exit_code == 2, result.output
+    assert says.format(missing=missing) in _one_line_error(result.output)
+    assert not (tmp_path / "nonexistent").exists()

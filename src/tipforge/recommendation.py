@@ -128,14 +128,20 @@ class Choice:
 
 
 def check_budgets(designs: tuple[str, ...], mounts: int | None, prints: int | None) -> None:
-    """One-line errors for budgets out of range: ``mounts`` ≥ 1, ``prints`` from 0 to the
-    number of ``designs`` (the printable fingertips, flat not among them)."""
+    """One-line errors for budgets out of range: ``mounts`` from 1 to the number of pairs of
+    the fingertips (``designs`` and flat: more mounts choose nothing more), ``prints`` from 0
+    to the number of ``designs`` (the printable fingertips, flat not among them)."""
     for name, value, low in (("mounts", mounts, 1), ("prints", prints, 0)):
         if value is None:
             continue
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
             raise RecommendationError(f"recommend: expected {name} an integer ≥ {low}, got "
                                       f"{value!r}")
+    tips = len(designs) + 1
+    if mounts is not None and mounts > tips * (tips + 1) // 2:
+        raise RecommendationError(
+            f"recommend: expected mounts at most the {tips * (tips + 1) // 2} pairs of the "
+            f"fingertips ({', '.join((*designs, 'flat'))}), got {mounts}")
     if prints is not None and prints > len(designs):
         raise RecommendationError(
             f"recommend: expected prints at most the {len(designs)} designs "
