@@ -383,6 +383,28 @@ def test_a_runs_root_that_is_a_file_is_one_line_and_makes_nothing(prefect_api, t
     assert f.read_text() == "a file"
 
 
+def test_runs_root_urls_mean_what_rfc_8089_says_or_are_one_line(tmp_path, monkeypatch):
+    """file:// URLs as RFC 8089 reads them: percent-escapes decoded, ``localhost`` is this
+    machine, another host is refused (it was written to ./otherhost/...); a root where no
+    directory can be made (under /proc, a 300-character name) is one line, exit 2, not a
+    traceback; nothing is made anywhere."""
+    monkeypatch.chdir(tmp_path)
+    assert store.resolve_root((tmp_path / "a b").as_uri()) == tmp_path / "a b"
+    assert store.resolve_root(f"file://localhost{tmp_path}/r%C3%A9") == tmp_path / "ré"
+    assert store.resolve_root("runs") == Path("runs")
+    for root, says in ((f"file://otherhost{tmp_path}/x", "a file:// URL of another host "
+                                                          "('otherhost') is not supported"),
+                       ("s3://bucket/runs", "the s3:// file system is not supported"),
+                       (f"file://{tmp_path}/x?y=1", "without '?' or '#' parts"),
+                       ("file:///proc/runs", "no run directory can be made there (No such "
+                                             "file or directory)"),
+                       (str(tmp_path / ("r" * 300)), "(File name too long)")):
+        result = runner.invoke(app, ["design", "--runs-root", root, "--hops", "0"])
+        assert result.exit_code == 2, result.output
+        assert says in _one_line_error(result.output)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
 def test_the_environment_refusing_a_write_is_one_line(prefect_api, tmp_path, monkeypatch):
     """A read-only file system or a forbidden place: what and where in one line, exit 1 (as
     root no permission can be taken away, so the refusal is injected where files are made)."""

@@ -22,6 +22,7 @@ Every write is atomic (:mod:`tipforge.atomic`).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import platform
@@ -224,17 +225,30 @@ def catalog_records(paths: Mapping[str, str | Path | None]) -> dict[str, dict[st
     return out
 
 
+#: Why a runs root given is no place for a run directory (bad input, not the machine's fault):
+#: a parent that cannot hold directories (``/proc``), a name longer than the file system
+#: allows, a path through a file.
+UNUSABLE_ROOT_ERRNOS = frozenset({errno.ENOENT, errno.ENAMETOOLONG, errno.ENOTDIR,
+                                  errno.EINVAL})
+
+
 def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
     """Reserve a fresh ``root/<prefix>-<UTC timestamp>`` directory (suffixed if it exists)."""
     from tipforge.app.store import resolve_root
 
     stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     where = resolve_root(root)
-    above = next((p for p in (where, *where.parents) if p.exists()), where)
-    if not above.is_dir():
-        raise StoreError(f"runs root {root}: expected a directory, but {above} is a file")
     base = where / f"{prefix}-{stamp}"
-    base.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        above = next((p for p in (where, *where.parents) if p.exists()), where)
+        if not above.is_dir():
+            raise StoreError(f"runs root {root}: expected a directory, but {above} is a file")
+        base.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        if exc.errno not in UNUSABLE_ROOT_ERRNOS:
+            raise  # a full disk, a read-only or forbidden place: the machine's, said as such
+        raise StoreError(f"runs root {str(root)[:200]}: no run directory can be made there "
+                         f"({exc.strerror or exc})") from None
     k = 0
     while True:
         path = base if k == 0 else base.with_name(f"{base.name}-{k}")

@@ -409,19 +409,28 @@ def plan_points_rows(obj: str, pair: str, plan: Any) -> list[dict[str, Any]]:
 PLAN_TABLES = ("plans", "plan_points", "stability", "robustness")
 
 def resolve_root(root: str | Path) -> Path:
-    """A run root given as a path or a ``file://`` URL, as a local path.
+    """A run root given as a path or a ``file://`` URL (RFC 8089: ``file:///abs/path`` or
+    ``file://localhost/abs/path``, percent-escapes decoded), as a local path.
 
-    Other fsspec/pyarrow file-system URLs (``s3://``, ``gs://``, ...) are not supported yet:
-    the atomic-rename guarantee of :func:`write_table` is a local-file-system one. They raise a
-    :class:`StoreError` naming the scheme rather than writing somewhere unexpected."""
+    A ``file://`` URL naming another host, and other file-system URLs (``s3://``, ``gs://``,
+    ...), are not supported: the atomic-rename guarantee of :func:`write_table` is a local
+    file system's. They raise a :class:`StoreError` naming the host or the scheme rather than
+    writing somewhere unexpected (``file://otherhost/x`` is not ``./otherhost/x``)."""
     text = str(root)
     if "://" not in text:
         return Path(text)
-    from fsspec.core import split_protocol
-    from fsspec.implementations.local import LocalFileSystem
+    from urllib.parse import unquote, urlsplit
 
-    scheme, _ = split_protocol(text)
-    if scheme not in LocalFileSystem.protocol:  # ("file", "local")
-        raise StoreError(f"run root {text!r}: the {scheme}:// file system is not supported yet "
-                         f"(only local paths and file:// URLs)")
-    return Path(LocalFileSystem._strip_protocol(text))
+    url = urlsplit(text)
+    scheme = url.scheme.lower()
+    if scheme not in ("file", "local"):
+        raise StoreError(f"run root {text[:200]!r}: the {scheme}:// file system is not "
+                         f"supported yet (only local paths and file:// URLs)")
+    if url.netloc not in ("", "localhost"):
+        raise StoreError(f"run root {text[:200]!r}: a file:// URL of another host "
+                         f"({url.netloc[:80]!r}) is not supported; write file:///path for a "
+                         f"path on this machine")
+    if url.query or url.fragment:
+        raise StoreError(f"run root {text[:200]!r}: expected a file:// URL without '?' or "
+                         f"'#' parts (percent-encode them as %3F and %23)")
+    return Path(unquote(url.path) or "/")
