@@ -68,6 +68,9 @@ def catalog_check(
     with command():
         from tipforge.gripper import GripperSpec, load_gripper, width_lower_bound
         from tipforge.perception import perceive_object
+        from tipforge.shapes import TURNED_OUTWARD
+
+        turned = ", faces turned outward (every face in the file points inward)"
 
         for path in paths or [shipped_catalog("training"), shipped_catalog("benchmark")]:
             cat = load_catalog(path)
@@ -84,6 +87,7 @@ def catalog_check(
                 typer.echo(f"{cat.name}: {obj.name}: {len(mesh.faces)} faces, "
                            f"extents {[round(float(e), 4) for e in mesh.extents]} m, "
                            f"watertight={mesh.is_watertight}, grasps={len(obj.grasps)}"
+                           f"{turned if mesh.metadata.get(TURNED_OUTWARD) else ''}"
                            f"{seen_as}{fits}")
             typer.echo(f"{path}: ok ({len(cat.objects)} objects)")
 

@@ -655,3 +655,36 @@ def test_serve_refuses_bad_options_first_in_one_line(tmp_path, monkeypatch, args
     assert result.exit_code == 2, result.output
     assert says.format(missing=missing) in _one_line_error(result.output)
     assert not (tmp_path / "nonexistent").exists()
+
+
+def test_a_mesh_whose_faces_all_point_inward_is_turned_outward_and_says_so(tmp_path):
+    """A closed mesh file with every face pointing inward (negative volume; was: `catalog
+    check` said watertight=True and planning found "0 candidates"): the mesh is turned
+    outward where it is built, `catalog check` says so, and the box is planned as a box."""
+    import trimesh
+
+    from tipforge.contact import TipShape
+    from tipforge.fingertip import flat
+    from tipforge.planner import PlannerParams, plan
+    from tipforge.shapes import TURNED_OUTWARD
+
+    box = trimesh.creation.box(extents=[0.04, 0.05, 0.06])
+    box.invert()
+    assert box.volume < 0
+    box.export(tmp_path / "inward.stl")
+    (tmp_path / "cat.yaml").write_text("catalog: inward\nobjects:\n  - name: inward-box\n"
+                                       "    mesh: {path: inward.stl}\n")
+    result = runner.invoke(app, ["catalog", "check", str(tmp_path / "cat.yaml")])
+    assert result.exit_code == 0, result.output
+    assert "inward-box: 12 faces" in result.output
+    assert "faces turned outward (every face in the file points inward)" in result.output
+    mesh = build_mesh(load_catalog(tmp_path / "cat.yaml").objects[0])
+    assert mesh.metadata[TURNED_OUTWARD] and mesh.volume == pytest.approx(1.2e-4)
+    outward = np.einsum("ij,ij->i", mesh.face_normals, mesh.triangles_center - mesh.centroid)
+    assert (outward > 0).all()
+    tip = flat(TipShape())
+    assert plan(mesh, tip, tip, PlannerParams.paper(iterations=9), rng=0).feasible
+    # an outward mesh file is left as it is
+    trimesh.creation.box(extents=[0.04, 0.05, 0.06]).export(tmp_path / "inward.stl")
+    assert TURNED_OUTWARD not in build_mesh(load_catalog(tmp_path / "cat.yaml").objects[0]
+                                            ).metadata

@@ -61,8 +61,14 @@ def build_shape(spec: dict[str, Any]) -> trimesh.Trimesh:
     return mesh
 
 
+#: Key of a mesh's ``metadata`` set where :func:`build_mesh` turned its faces outward (the file
+#: has them all pointing inward: a closed mesh of negative volume).
+TURNED_OUTWARD = "tipforge_turned_outward"
+
+
 def build_mesh(obj: CatalogObject) -> trimesh.Trimesh:
-    """The mesh of a catalog object, in metres; checked by :func:`check_mesh`.
+    """The mesh of a catalog object, in metres; checked by :func:`check_mesh`. A closed mesh
+    file whose faces all point inward is turned outward (``metadata[TURNED_OUTWARD]``).
 
     Raises ``GeometryError`` naming the object when the file cannot be read or the mesh is
     empty or degenerate.
@@ -90,6 +96,11 @@ def build_mesh(obj: CatalogObject) -> trimesh.Trimesh:
         mesh = loaded
         if obj.mesh.scale != 1.0:
             mesh.apply_scale(obj.mesh.scale)
+        if mesh.is_watertight and mesh.is_winding_consistent and float(mesh.volume) < 0:
+            # every face points inward (a negative enclosed volume): the normals, the samples'
+            # normals and the rays all assume outward faces, so turn them and say so
+            mesh.invert()
+            mesh.metadata[TURNED_OUTWARD] = True
     else:
         raise GeometryError(f"object {obj.name!r} has neither a shape nor a mesh")
     return check_mesh(mesh, f"mesh of object {obj.name!r}")
