@@ -172,7 +172,10 @@ def test_gripper_files(tmp_path):
                           ("gripper: x\nbase: {slot: 1}\n", "base: unknown key 'slot'"),
                           ("opening_max: 0.1\n", "'gripper' key naming the gripper"),
                           ("gripper: x\nopening_max: &a 0.1\nclearance: *a\n", "aliases"),
-                          ("gripper: x\nclearance: 0.01\nclearance: 0.02\n", "duplicate key")):
+                          ("gripper: x\nclearance: 0.01\nclearance: 0.02\n", "duplicate key"),
+                          # was Python's own "got multiple values for keyword argument 'name'"
+                          ("gripper: x\nname: y\n", "unknown key 'name' \\(the gripper's name "
+                                                     "is its 'gripper' key\\)")):
         f.write_text(text)
         with pytest.raises(TipforgeError, match=message) as err:
             load_gripper(f)

@@ -338,10 +338,12 @@ def load_gripper(path: str | Path) -> GripperSpec:
     if "gripper" not in data:
         raise GripperError(f"{file}: expected a 'gripper' key naming the gripper, got keys "
                            f"{', '.join(map(str, list(data)[:8])) or 'none'}")
-    unknown = sorted(set(map(str, data)) - _FIELDS - {"gripper", "base"})
+    allowed = _FIELDS - {"name"} | {"gripper", "base"}  # the name is the 'gripper' key's
+    unknown = sorted(set(map(str, data)) - allowed)
     if unknown:
-        raise GripperError(f"{file}: unknown key {unknown[0]!r} (allowed: "
-                           f"{', '.join(sorted(_FIELDS - {'name'} | {'gripper', 'base'}))})")
+        hint = " (the gripper's name is its 'gripper' key)" if unknown[0] == "name" else ""
+        raise GripperError(f"{file}: unknown key {unknown[0]!r}{hint} (allowed: "
+                           f"{', '.join(sorted(allowed))})")
     values = {k: v for k, v in data.items() if k not in ("gripper", "base")}
     base = data.get("base", {})
     if not isinstance(base, dict):
