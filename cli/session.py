@@ -8,7 +8,7 @@ import shutil
 import signal
 import sys
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -113,11 +113,14 @@ def run_flow(flow: Any, runner: str, workers: int | None, dask_address: str | No
     Ctrl-C stops it at once (:func:`stop_now`)."""
     from flows.runners import task_runner
     from flows.runtime import api_server, settle
+    from tipforge.app.runs import held
 
-    stop = partial(stop_now, parameters.get("run_dir"))
+    run_dir = parameters.get("run_dir")
+    stop = partial(stop_now, run_dir)
     before = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT,)}
     try:
-        with api_server(runner, dask_address), progress_bars():
+        with (held(run_dir) if run_dir else nullcontext(), api_server(
+                runner, dask_address), progress_bars()):
             state = flow.with_options(task_runner=task_runner(runner, workers, dask_address))(
                 **parameters, return_state=True)
             settle(getattr(state.state_details, "flow_run_id", None))

@@ -688,3 +688,46 @@ def test_a_mesh_whose_faces_all_point_inward_is_turned_outward_and_says_so(tmp_p
     trimesh.creation.box(extents=[0.04, 0.05, 0.06]).export(tmp_path / "inward.stl")
     assert TURNED_OUTWARD not in build_mesh(load_catalog(tmp_path / "cat.yaml").objects[0]
                                             ).metadata
+
+
+@pytest.mark.slow
+def test_a_second_command_on_a_run_in_use_is_refused_and_a_killed_holder_keeps_no_lock(
+        designs: Path, tmp_path):
+    """Two commands on one run directory at once (was: both planned everything, the manifest
+    kept a `running` stage inside a `completed` run): while one holds the run, `evaluate` is
+    refused in one line, exit 2, before any server or stage, and the manifest is unchanged;
+    `kill -9` of the holder leaves no lock (the kernel's flock on the directory), so the next
+    command may take the run."""
+    import signal
+    import time
+
+    run = tmp_path / designs.name
+    shutil.copytree(designs, run)
+    before = (run / "manifest.json").read_bytes()
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from tipforge.app.runs import held\n"
+        f"with held({str(run)!r}):\n    print('held', flush=True); time.sleep(600)")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        result = runner.invoke(app, ["evaluate", str(run), "--planner", "paper"])
+        assert result.exit_code == 2, result.output
+        *_, line = result.output.strip().splitlines()  # after the command's own first line
+        assert line.startswith("tipforge: error: ") and "Traceback" not in result.output
+        assert f"run directory {run} is in use by another tipforge command" in line
+        assert (run / "manifest.json").read_bytes() == before
+        with pytest.raises(runs.RunInUseError):
+            with runs.held(run):
+                pass
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait(timeout=30)
+    deadline = time.monotonic() + 10
+    while True:  # the kernel drops the lock with the holder's last descriptor
+        try:
+            with runs.held(run):
+                break
+        except runs.RunInUseError:
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+    assert sorted(p.name for p in run.iterdir()) == sorted(p.name for p in designs.iterdir())

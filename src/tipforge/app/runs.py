@@ -23,12 +23,14 @@ Every write is atomic (:mod:`tipforge.atomic`).
 from __future__ import annotations
 
 import errno
+import fcntl
 import json
 import os
 import platform
 import socket
 import subprocess
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -37,7 +39,7 @@ import numpy as np
 
 from tipforge.app.manifest import STATUSES, Manifest
 from tipforge.atomic import write_text
-from tipforge.errors import StoreError
+from tipforge.errors import StoreError, TipforgeError
 
 MANIFEST = "manifest.json"
 #: Longest run identifier: it names a directory (file systems allow 255 bytes per name).
@@ -257,6 +259,50 @@ def new_run_dir(root: str | Path, prefix: str = "run") -> Path:
             return path
         except FileExistsError:
             k += 1
+
+
+class RunInUseError(TipforgeError):
+    """Another command is changing the run directory."""
+
+
+@contextmanager
+def held(run_dir: str | Path, command: str = "this command") -> Iterator[None]:
+    """Hold the run directory for one command (``command`` names it in the message) while it
+    changes it: a second command on the same run is refused in one line instead of planning
+    everything twice beside it. The lock is the kernel's ``flock`` on the directory itself
+    (no lock file to leave behind), released when the holder exits, however it ends:
+    ``kill -9`` included. A directory that does not exist is not held (the command's own
+    checks say so)."""
+    path = Path(run_dir)
+    if not path.is_dir():
+        yield
+        return
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            doing = _what_runs(path)
+            raise RunInUseError(
+                f"run directory {path} is in use by another tipforge command"
+                f"{' (' + doing + ')' if doing else ''}: run {command} again when it has "
+                f"finished") from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _what_runs(run_dir: Path) -> str:
+    """What the run's manifest says is running on it, for a message ("" where it says
+    nothing; never raises)."""
+    try:
+        manifest = json.loads((run_dir / MANIFEST).read_text(encoding="utf-8"))
+        stages = [f"{s.get('stage')} since {s.get('started')}"
+                  for s in manifest.get("stages", []) if s.get("status") == "running"]
+        pid = (manifest.get("owner") or {}).get("pid")
+    except (OSError, ValueError, AttributeError):
+        return ""
+    return ", ".join(stages) + (f", pid {pid}" if stages and pid else "")
 
 
 def begin_stage(run_dir: str | Path, stage: str, parameters: Mapping[str, Any],
