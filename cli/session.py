@@ -80,11 +80,11 @@ def progress_bars() -> Iterator[Callable[[str, int, int, str], None]]:
 
 
 def stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
-    """Ctrl-C while a flow runs: record the run interrupted, say so in one line and exit at
-    once (130). Objects still being planned are abandoned, not waited for; every finished one's
-    plans are already in their part files (atomic writes), the API server stops with this process
-    (flows.guard), and running the command again resumes from the cache. (SIGTERM stays
-    Prefect's: its flow engine handles it while a flow runs.)"""
+    """Ctrl-C (SIGINT) or SIGTERM (what systemd, Kubernetes, SLURM and `timeout` send) while a
+    flow runs: record the run interrupted, say so in one line and exit at once (128 + the
+    signal: 130, 143). Objects still being planned are abandoned, not waited for; every
+    finished one's plans are already in their part files (atomic writes), the API server stops
+    with this process (flows.guard), and running the command again resumes from the cache."""
     name = signal.Signals(signum).name
     where = ""
     if run_dir:
@@ -106,23 +106,57 @@ def stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
     os._exit(128 + signum)
 
 
+#: The signals that stop a command at once (:func:`stop_now`).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def beside_the_main_thread(call: Callable[[], Any]) -> Any:
+    """``call()`` in a thread of its own (in a copy of this context: Prefect's settings), the
+    main thread waiting on it. Python runs signal handlers in the main thread only, and
+    Prefect's flow engine, run in the main thread, puts its own SIGTERM handler in place of
+    the command's: a crash report to the API, then a wait on the task runner's threads (an
+    hour-long task kept the process alive after its server had gone). Beside the main thread
+    the engine leaves signals alone, and SIGTERM stops the command as Ctrl-C does."""
+    import contextvars
+    import threading
+
+    context = contextvars.copy_context()
+    out: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            out["value"] = context.run(call)
+        except BaseException as exc:  # re-raised in the main thread
+            out["error"] = exc
+
+    thread = threading.Thread(target=target, name="tipforge-flow", daemon=True)
+    thread.start()
+    while thread.is_alive():
+        thread.join(0.25)  # a timed wait: the main thread runs signal handlers between waits
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
+
+
 def run_flow(flow: Any, runner: str, workers: int | None, dask_address: str | None,
               **parameters: Any) -> Any:
     """Run a flow on the chosen task runner (returning its final state) and settle the API
     before the command exits; the flow's own exception, if it raised one, is raised here.
-    Ctrl-C stops it at once (:func:`stop_now`)."""
+    Ctrl-C and SIGTERM stop it at once (:func:`stop_now`), and the run directory is held
+    (:func:`tipforge.app.runs.held`) while it runs."""
     from flows.runners import task_runner
     from flows.runtime import api_server, settle
     from tipforge.app.runs import held
 
     run_dir = parameters.get("run_dir")
     stop = partial(stop_now, run_dir)
-    before = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT,)}
+    before = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
     try:
         with (held(run_dir) if run_dir else nullcontext(), api_server(
                 runner, dask_address), progress_bars()):
-            state = flow.with_options(task_runner=task_runner(runner, workers, dask_address))(
-                **parameters, return_state=True)
+            state = beside_the_main_thread(partial(
+                flow.with_options(task_runner=task_runner(runner, workers, dask_address)),
+                **parameters, return_state=True))
             settle(getattr(state.state_details, "flow_run_id", None))
     finally:  # a caller's own handlers back (the command line called in-process, as in tests)
         for sig, handler in before.items():

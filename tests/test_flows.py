@@ -532,11 +532,15 @@ def test_a_report_that_cannot_be_written_fails_the_run(pipeline_run: PipelineRun
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM"])
 def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
-        designs: Path, prefect_api: dict[str, str], tmp_path: Path):
+        designs: Path, prefect_api: dict[str, str], tmp_path: Path, stop: str):
     """SIGINT to the command's process group while it plans (what Ctrl-C in a terminal
-    sends): it exits at once, planning nothing more, with one line, exit 130, the run and its
-    stage recorded interrupted; the same command resumes."""
+    sends), or SIGTERM to the command alone (what `timeout`, systemd, Kubernetes and SLURM
+    send; Prefect's flow engine used to take it: a crash report, then a wait on the task
+    threads): it exits at once, planning nothing more, with one line, exit 128 + the signal,
+    the run and its stage recorded interrupted, no process of its own left; after Ctrl-C the
+    same command resumes (the same path after either signal)."""
     import psutil
 
     run = designed_run(designs, tmp_path)
@@ -553,20 +557,27 @@ def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
         time.sleep(0.1)
     family = psutil.Process(first.pid).children(recursive=True)
     at_signal = len(plan_parts.finished_plans(run))
-    os.killpg(first.pid, signal.SIGINT)
+    number = getattr(signal, stop)
+    if stop == "SIGINT":
+        os.killpg(first.pid, number)
+    else:
+        os.kill(first.pid, number)
     t0 = time.monotonic()
     out, err = first.communicate(timeout=120)  # a hang guard; the time is printed, not judged
-    print(f"Ctrl-C to exit: {time.monotonic() - t0:.2f} s")
+    print(f"{stop} to exit: {time.monotonic() - t0:.2f} s")
     # it stops instead of finishing the plans in flight and the queue: at most the part the
     # flow was writing when the signal came lands after it
     assert len(plan_parts.finished_plans(run)) <= at_signal + 1 < 2 * 3
-    assert first.returncode == 130, out + err
+    assert first.returncode == 128 + number, out + err
     assert "Traceback" not in out + err and "Crash detected" not in out + err
-    assert err.strip().splitlines()[-1].startswith("tipforge: error: stopped by SIGINT"), err
+    assert "ERROR" not in out + err
+    assert err.strip().splitlines()[-1].startswith(f"tipforge: error: stopped by {stop}"), err
     assert not [p for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     manifest = runs.read_manifest(run)
     assert manifest["status"] == "interrupted"
     assert manifest["stages"][-1]["status"] == "interrupted"
+    if stop == "SIGTERM":
+        return
     again = subprocess.run(cmd, env=prefect_api, capture_output=True, text=True, cwd=ROOT,
                            timeout=600)
     assert again.returncode == 0, again.stdout + again.stderr
