@@ -86,12 +86,20 @@ def stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
     finished one's plans are already in their part files (atomic writes), the API server stops
     with this process (flows.guard), and running the command again resumes from the cache."""
     name = signal.Signals(signum).name
+    stop_run(run_dir, f"stopped by {name}", f"stopped by {name}; finished work is kept: run "
+             f"the command again to resume", 128 + signum)
+
+
+def stop_run(run_dir: str | None, reason: str, line: str, code: int) -> None:
+    """Record the run interrupted for ``reason``, print ``line`` (and the run) as the command's
+    one error line and exit with ``code`` at once, abandoning whatever still runs (its
+    finished work is in atomic part files)."""
     where = ""
     if run_dir:
         try:
             from tipforge.app.runs import record_interrupted
 
-            record_interrupted(run_dir, f"stopped by {name}")
+            record_interrupted(run_dir, reason)
             where = f" ({run_dir})"
         except Exception:  # stopping matters more than the record: the next read settles it
             pass
@@ -101,22 +109,25 @@ def stop_now(run_dir: str | None, signum: int, frame: Any) -> None:
         sys.stdout.flush()
     except Exception:
         pass
-    os.write(2, f"tipforge: error: stopped by {name}; finished work is kept: run the command "
-                f"again to resume{where}\n".encode())
-    os._exit(128 + signum)
+    os.write(2, f"tipforge: error: {line}{where}\n".encode())
+    os._exit(code)
 
 
 #: The signals that stop a command at once (:func:`stop_now`).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def beside_the_main_thread(call: Callable[[], Any]) -> Any:
+def beside_the_main_thread(call: Callable[[], Any],
+                           watch: Callable[[], str] | None = None,
+                           gone: Callable[[str], None] | None = None) -> Any:
     """``call()`` in a thread of its own (in a copy of this context: Prefect's settings), the
     main thread waiting on it. Python runs signal handlers in the main thread only, and
     Prefect's flow engine, run in the main thread, puts its own SIGTERM handler in place of
     the command's: a crash report to the API, then a wait on the task runner's threads (an
     hour-long task kept the process alive after its server had gone). Beside the main thread
-    the engine leaves signals alone, and SIGTERM stops the command as Ctrl-C does."""
+    the engine leaves signals alone, and SIGTERM stops the command as Ctrl-C does. Between
+    waits the main thread calls ``watch()``: a non-empty answer (why the work cannot go on)
+    is passed to ``gone``, which ends the command."""
     import contextvars
     import threading
 
@@ -133,6 +144,9 @@ def beside_the_main_thread(call: Callable[[], Any]) -> Any:
     thread.start()
     while thread.is_alive():
         thread.join(0.25)  # a timed wait: the main thread runs signal handlers between waits
+        why = watch() if watch is not None else ""
+        if why and gone is not None:
+            gone(why)
     if "error" in out:
         raise out["error"]
     return out["value"]
@@ -142,10 +156,11 @@ def run_flow(flow: Any, runner: str, workers: int | None, dask_address: str | No
               **parameters: Any) -> Any:
     """Run a flow on the chosen task runner (returning its final state) and settle the API
     before the command exits; the flow's own exception, if it raised one, is raised here.
-    Ctrl-C and SIGTERM stop it at once (:func:`stop_now`), and the run directory is held
-    (:func:`tipforge.app.runs.held`) while it runs."""
+    Ctrl-C and SIGTERM stop it at once (:func:`stop_now`), as does an API that stops
+    answering (:class:`flows.runtime.ApiWatch`: exit ``API_GONE_EXIT``), and the run directory
+    is held (:func:`tipforge.app.runs.held`) while it runs."""
     from flows.runners import task_runner
-    from flows.runtime import api_server, settle
+    from flows.runtime import API_GONE_EXIT, ApiWatch, api_server, settle
     from tipforge.app.runs import held
 
     run_dir = parameters.get("run_dir")
@@ -154,10 +169,18 @@ def run_flow(flow: Any, runner: str, workers: int | None, dask_address: str | No
     try:
         with (held(run_dir) if run_dir else nullcontext(), api_server(
                 runner, dask_address), progress_bars()):
-            state = beside_the_main_thread(partial(
-                flow.with_options(task_runner=task_runner(runner, workers, dask_address)),
-                **parameters, return_state=True))
-            settle(getattr(state.state_details, "flow_run_id", None))
+            run = flow.with_options(task_runner=task_runner(runner, workers, dask_address))
+
+            def run_and_settle() -> Any:
+                state = run(**parameters, return_state=True)
+                settle(getattr(state.state_details, "flow_run_id", None))
+                return state
+
+            def gone(why: str) -> None:
+                stop_run(run_dir, f"stopped: {why}", f"{why}; finished work is kept: start the "
+                         f"server and run the command again to resume", API_GONE_EXIT)
+
+            state = beside_the_main_thread(run_and_settle, ApiWatch(), gone)
     finally:  # a caller's own handlers back (the command line called in-process, as in tests)
         for sig, handler in before.items():
             signal.signal(sig, handler)

@@ -122,6 +122,49 @@ def prepare_database() -> None:
 
 #: How long the named API has to answer its health check before a command starts any work.
 API_HEALTH_TIMEOUT_S = 10.0
+#: While a command runs, how often its API's health is checked, how long one check may take,
+#: and how long the API may stay silent before the command stops (the server went away:
+#: Prefect's client would otherwise retry every call, `PREFECT_CLIENT_MAX_RETRIES` times with
+#: backoff, and a run kept going 4.5 min here with nothing recorded). 30 s rides out a busy
+#: server on a loaded machine (its health answers within a second here even under load).
+API_WATCH_EVERY_S = 5.0
+API_WATCH_TIMEOUT_S = 5.0
+API_GONE_AFTER_S = 30.0
+#: The exit code of a command whose API went away (sysexits.h's EX_UNAVAILABLE).
+API_GONE_EXIT = 69
+
+
+class ApiWatch:
+    """The API's health while a command runs: called every ``API_WATCH_EVERY_S`` from the
+    main thread, it returns "" while the API in ``PREFECT_API_URL`` answers, and why it went
+    away once it has not answered for ``API_GONE_AFTER_S``."""
+
+    def __init__(self) -> None:
+        self.url = os.environ.get("PREFECT_API_URL", "").rstrip("/")
+        self.last_answer = time.monotonic()
+        self.last_check = 0.0
+        self.why = ""
+
+    def __call__(self) -> str:
+        now = time.monotonic()
+        if not self.url or now - self.last_check < API_WATCH_EVERY_S:
+            return ""
+        self.last_check = now
+        import httpx
+
+        try:
+            answer = httpx.get(f"{self.url}/health", timeout=API_WATCH_TIMEOUT_S)
+            if answer.status_code == 200:
+                self.last_answer = time.monotonic()
+                return ""
+            self.why = f"HTTP {answer.status_code}"
+        except (httpx.HTTPError, ValueError) as exc:
+            self.why = f"{type(exc).__name__}: {str(exc)[:80] or 'no answer'}"
+        silent = time.monotonic() - self.last_answer
+        if silent < API_GONE_AFTER_S:
+            return ""
+        return (f"the Prefect API at {self.url} has not answered for {silent:.0f} s "
+                f"({self.why})")
 
 
 def check_api_reachable() -> None:

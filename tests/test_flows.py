@@ -807,3 +807,78 @@ def pd_isnull(value: Any) -> bool:
     import pandas as pd
 
     return bool(pd.isnull(value))
+
+
+def test_a_server_that_dies_mid_run_ends_the_command_in_one_line_and_the_run_resumes(
+        designs: Path, prefect_api: dict[str, str], tmp_path: Path):
+    """`kill -9` of the Prefect server a command works against, while it plans (was: the
+    command kept retrying every call for 4.5 min and more, 258 lines of warnings): within the
+    API watch's bound (30 s of silence, checked every 5 s) it records the run interrupted,
+    says so in one line and exits 69 (EX_UNAVAILABLE), keeping every finished plan; with a
+    server back, the same command resumes. A server of its own (the session's cannot die),
+    its database copied from the session's home so it starts without migrating."""
+    import psutil
+
+    from flows.runtime import API_GONE_AFTER_S, API_GONE_EXIT, API_WATCH_EVERY_S
+    from tests.conftest import IDLE_SERVICES_OFF, TEST_PREFECT_HOME, wait_http
+
+    home = tmp_path / "home"
+    home.mkdir()
+    shutil.copy(TEST_PREFECT_HOME / "prefect.db", home / "prefect.db")
+    port = free_port()
+    env = {**prefect_api, "PREFECT_HOME": str(home),
+           "PREFECT_API_URL": f"http://127.0.0.1:{port}/api"}
+
+    def start_server() -> subprocess.Popen:
+        server = subprocess.Popen(
+            [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host",
+             "127.0.0.1", "--port", str(port)], env={**env, **IDLE_SERVICES_OFF,
+                                                     "PREFECT_API_URL": ""},
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        wait_http(f"http://127.0.0.1:{port}/api/health", 240, server)
+        return server
+
+    run = designed_run(designs, tmp_path)
+    bench = tmp_path / "good.yaml"
+    bench.write_text(GOOD_BENCHMARK)
+    cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
+           "--pair", "II-III", "--seed", "3", *FLOW_EVALUATE_ARGS]
+    server = start_server()
+    first = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, cwd=ROOT)
+    try:
+        deadline = time.monotonic() + 300
+        while len(plan_parts.finished_plans(run)) < 1:
+            assert first.poll() is None, first.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+        family = psutil.Process(first.pid).children(recursive=True)
+        os.killpg(server.pid, signal.SIGKILL)
+        server.wait(timeout=30)
+        t0 = time.monotonic()
+        out, err = first.communicate(timeout=API_GONE_AFTER_S + 120)
+        print(f"server gone to exit: {time.monotonic() - t0:.1f} s")
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert first.returncode == API_GONE_EXIT, out + err
+    assert time.monotonic() - t0 < API_GONE_AFTER_S + 3 * API_WATCH_EVERY_S + 30
+    line = err.strip().splitlines()[-1]
+    assert line.startswith(f"tipforge: error: the Prefect API at http://127.0.0.1:{port}/api "
+                           f"has not answered for "), err
+    assert "finished work is kept: start the server and run the command again" in line
+    assert "Traceback" not in out + err
+    assert not [p for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+    manifest = runs.read_manifest(run)
+    assert manifest["status"] == "interrupted" and "has not answered" in manifest["message"]
+    assert len(plan_parts.finished_plans(run)) >= 1
+    server = start_server()
+    try:
+        again = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=ROOT,
+                               timeout=600)
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=60)
+    assert again.returncode == 0, again.stdout + again.stderr
+    check_plan_tables(run, 2 * 3)  # two objects, the two pairs and flat's
+    assert runs.read_manifest(run)["status"] == "completed"
