@@ -731,3 +731,28 @@ def test_a_second_command_on_a_run_in_use_is_refused_and_a_killed_holder_keeps_n
             assert time.monotonic() < deadline
             time.sleep(0.1)
     assert sorted(p.name for p in run.iterdir()) == sorted(p.name for p in designs.iterdir())
+
+
+@pytest.mark.slow
+def test_a_damaged_sibling_run_is_listed_with_why_and_changes_no_other_run(
+        pipeline_run: PipelineRun, tmp_path):
+    """The runs index reads every run in the root: a sibling whose plans table has every row
+    twice, or whose manifest is nested 200 000 levels deep (was: `tipforge report` of any
+    other run exited 1 with a ValueError or a RecursionError), is listed in the index with
+    why, and the report of a healthy run beside it succeeds."""
+    root = tmp_path / "runs"
+    good, doubled, deep = (root / f"run-2026010{i}-000000" for i in (1, 2, 3))
+    for run in (good, doubled, deep):
+        shutil.copytree(pipeline_run.run_dir, run)
+    before = (good / "report.html").stat().st_mtime_ns
+    table = pq.read_table(doubled / "plans.parquet")
+    pq.write_table(pa.concat_tables([table, table]), doubled / "plans.parquet")
+    (deep / "manifest.json").write_text("[" * 200_000 + "]" * 200_000)
+    result = runner.invoke(app, ["report", str(good)])
+    assert result.exit_code == 0, result.output
+    assert (good / "report.html").stat().st_mtime_ns > before
+    index = (root / "index.html").read_text()
+    assert "rows repeat the key (benchmark, object, pair)" in index
+    assert "nested too deeply to read" in index
+    status = runs.read_manifest(pipeline_run.run_dir, settle=False)["status"]
+    assert runs.read_manifest(good)["status"] == status  # the report changed no outcome

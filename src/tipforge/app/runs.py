@@ -138,6 +138,8 @@ def read_manifest(run_dir: str | Path, settle: bool = True) -> dict[str, Any]:
         result: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise StoreError(f"{path}: not a readable manifest: {str(exc)[:200]}") from None
+    except RecursionError:  # JSON nested deeper than Python's parser goes: not a manifest
+        raise StoreError(f"{path}: not a manifest (nested too deeply to read)") from None
     if not isinstance(result, dict):
         raise StoreError(f"{path}: not a manifest (a JSON object), got {type(result).__name__}")
     owner = result.get("owner") or {}
@@ -300,7 +302,7 @@ def _what_runs(run_dir: Path) -> str:
         stages = [f"{s.get('stage')} since {s.get('started')}"
                   for s in manifest.get("stages", []) if s.get("status") == "running"]
         pid = (manifest.get("owner") or {}).get("pid")
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):
         return ""
     return ", ".join(stages) + (f", pid {pid}" if stages and pid else "")
 
