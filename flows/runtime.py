@@ -206,37 +206,37 @@ def api_server(runner: str, dask_address: str | None) -> Iterator[None]:
     from prefect.settings import PREFECT_API_URL, temporary_settings
 
     prepare_database()
-    server = SubprocessASGIServer()
-    import httpx
-
-    try:
-        server.start()
-    except (RuntimeError, httpx.HTTPStatusError) as exc:  # "Timed out while attempting to
-        # connect ...", or its health check's last error status
-        raise EnvironmentFault(
-            f"Prefect's ephemeral API server did not start ({str(exc)[:160]}); raise "
-            f"PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS (now "
-            f"{os.environ.get('PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS', '?')} s) on a "
-            f"loaded machine, or start a server (`make server`)") from None
-    process = server.server_process
-    assert process is not None
     from flows import guard as guard_module
 
-    # the guard's own file, isolated (-I): a user's package named "flows" cannot shadow it
+    # the guard's own file, isolated (-I): a user's package named "flows" cannot shadow it;
+    # started before the server, it finds the server itself, so a command killed while the
+    # server starts (10-20 s here) leaves none behind
     guard = subprocess.Popen(
-        [sys.executable, "-I", str(Path(guard_module.__file__).resolve()), str(os.getpid()),
-         str(process.pid)], start_new_session=True, stdin=subprocess.DEVNULL)
-    os.environ["PREFECT_API_URL"] = server.api_url
+        [sys.executable, "-I", str(Path(guard_module.__file__).resolve()), str(os.getpid())],
+        start_new_session=True, stdin=subprocess.DEVNULL)
     try:
-        with temporary_settings({PREFECT_API_URL: server.api_url}):
-            yield
-    finally:
-        del os.environ["PREFECT_API_URL"]
+        server = SubprocessASGIServer()
+        import httpx
+
         try:
-            server.stop()
+            server.start()
+        except (RuntimeError, httpx.HTTPStatusError) as exc:  # "Timed out while attempting
+            # to connect ...", or its health check's last error status
+            raise EnvironmentFault(
+                f"Prefect's ephemeral API server did not start ({str(exc)[:160]}); raise "
+                f"PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS (now "
+                f"{os.environ.get('PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS', '?')} s) "
+                f"on a loaded machine, or start a server (`make server`)") from None
+        os.environ["PREFECT_API_URL"] = server.api_url
+        try:
+            with temporary_settings({PREFECT_API_URL: server.api_url}):
+                yield
         finally:
-            guard.terminate()
-            try:
-                guard.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                guard.kill()
+            del os.environ["PREFECT_API_URL"]
+            server.stop()
+    finally:
+        guard.terminate()
+        try:
+            guard.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            guard.kill()

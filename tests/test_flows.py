@@ -463,11 +463,15 @@ def test_ephemeral_api_run_is_clean_and_offline(prefect_api: dict[str, str], tmp
     assert manifest["stages"][1]["parameters"]["planner"]["mode"] == "realistic"
 
 
+@pytest.mark.parametrize(("when", "stop"), [("running", "SIGKILL"), ("starting", "SIGKILL"),
+                                           ("starting", "SIGTERM")])
 def test_sigkill_of_the_command_leaves_no_server_behind(prefect_api: dict[str, str],
-                                                        tmp_path: Path):
+                                                        tmp_path: Path, when: str, stop: str):
     """`kill -9` of `tipforge run` while its ephemeral API server runs: the guard stops the
     server, no process of the command survives, and the next read of the run root records the
-    run as interrupted."""
+    run as interrupted. The same while the server is still starting (was: uvicorn re-parented
+    to PID 1 and running 41 s later: the guard started only once the server answered), by
+    SIGKILL or SIGTERM: the guard is up before the server and finds it."""
     import psutil
 
     env = {k: v for k, v in prefect_api.items() if k != "PREFECT_API_URL"}
@@ -482,20 +486,28 @@ def test_sigkill_of_the_command_leaves_no_server_behind(prefect_api: dict[str, s
     while time.monotonic() < deadline:
         family = parent.children(recursive=True)
         lines = [" ".join(p.cmdline()) for p in family if p.is_running()]
-        if (any("uvicorn" in line for line in lines) and any("flows/guard.py" in line
-                                                            for line in lines)
-                and list((tmp_path / "runs").glob("run-*/manifest.json"))):
+        up = any("uvicorn" in line for line in lines) and any("flows/guard.py" in line
+                                                             for line in lines)
+        if up and (when == "starting" or list((tmp_path / "runs").glob("run-*/manifest.json"))):
             break
         assert command.poll() is None, "the command ended before its server was up"
-        time.sleep(0.5)
+        time.sleep(0.05 if when == "starting" else 0.5)
     else:
         pytest.fail("the command's API server and guard never appeared")
-    command.kill()
+    if when == "starting":  # the server is not answering yet
+        import urllib.request
+
+        args = next(p.cmdline() for p in family if "uvicorn" in " ".join(p.cmdline()))
+        port = args[args.index("--port") + 1]
+        with pytest.raises(OSError):
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=2)
+    command.send_signal(getattr(signal, stop))
     command.wait()
     _, alive = psutil.wait_procs(family, timeout=30)
     assert not alive, [" ".join(p.cmdline()) for p in alive]
-    (run,) = list((tmp_path / "runs").glob("run-*"))
-    assert runs.read_manifest(run)["status"] == "interrupted"
+    if when == "running":
+        (run,) = list((tmp_path / "runs").glob("run-*"))
+        assert runs.read_manifest(run)["status"] == "interrupted"
 
 
 def test_a_report_that_cannot_be_written_fails_the_run(pipeline_run: PipelineRun, tmp_path: Path,

@@ -756,3 +756,47 @@ def test_a_damaged_sibling_run_is_listed_with_why_and_changes_no_other_run(
     assert "nested too deeply to read" in index
     status = runs.read_manifest(pipeline_run.run_dir, settle=False)["status"]
     assert runs.read_manifest(good)["status"] == status  # the report changed no outcome
+
+
+def test_the_guard_finds_a_server_its_command_left_before_it_was_seen(tmp_path):
+    """The guard's fallback (the command killed a moment after it spawned the server, before
+    the guard saw it): a Prefect server re-parented out of the dead command's process group is
+    found there; one whose parent still lives in that group (a sibling command of the same
+    pipeline) is left alone. Fake servers: sleepers whose command line carries the marker."""
+    import signal
+    import time
+
+    from flows.guard import SERVER_MARKER, _children, _orphaned_servers
+
+    # the marker only in the sleepers' own command lines (reversed in the scripts' text)
+    spawn = ("import subprocess, sys, time\n"
+             "p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)', "
+             f"{SERVER_MARKER[::-1]!r}[::-1]])\n"
+             "print(p.pid, flush=True)\ntime.sleep(120)\n")
+    # a shell's pipeline: one process group holding two commands, each with its server
+    group = ("import subprocess, sys\n"
+             f"cmds = [subprocess.Popen([sys.executable, '-c', {spawn!r}], "
+             "stdout=subprocess.PIPE, text=True) for _ in range(2)]\n"
+             "print(*[x for c in cmds for x in (c.pid, int(c.stdout.readline()))], flush=True)\n"
+             "import time; time.sleep(120)\n")
+    top = subprocess.Popen([sys.executable, "-c", group], stdout=subprocess.PIPE, text=True,
+                           start_new_session=True)
+    pids: list[int] = []
+    try:
+        assert top.stdout is not None
+        pids = [int(v) for v in top.stdout.readline().split()]
+        command, server, sibling, kept = pids
+        assert server in _children(command) and kept in _children(sibling)
+        os.kill(command, signal.SIGKILL)
+        deadline = time.monotonic() + 10
+        while server in _children(command) and time.monotonic() < deadline:
+            time.sleep(0.05)  # re-parented once the kernel has reaped the command
+        assert _orphaned_servers(top.pid) == [server]
+    finally:
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        top.kill()
+        top.wait(timeout=30)
