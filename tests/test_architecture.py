@@ -136,6 +136,8 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
     (["--pair", "X-Y"], "pair 'X-Y': no fingertip 'X'"),
     (["--pair", "I"], "pairs written A-B"),
     (["--density", "-1"], "density > 0"),
+    (["--density", "1e12"], "--density: expected samples per m² from 10000 (10 mm apart)"),
+    (["--density", "1e-300"], "to 1e+08 (0.1 mm apart), got 1e-300"),
     (["--iterations", "0"], "iterations (iter) ≥ 2 and ≤ 64"),
     (["--robustness-samples", "0"], "robustness_samples ≥ 1 and ≤ 10000"),
     (["--robustness-samples", "1000000000"], "got 1000000000"),

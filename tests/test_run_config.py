@@ -87,6 +87,16 @@ def test_a_file_resolves_its_paths_against_its_folder(tmp_path: Path):
     ("seed: -1\n", "seed to be an integer ≥ 0, got -1"),
     ("seed: true\n", "seed: expected an integer, got True"),
     ("density: .inf\n", "density: expected a finite density > 0, got inf"),
+    # was: accepted, then a run directory left failed and Prefect ERROR lines blaming the scale
+    ("density: 1.0e+308\n", "density: expected samples per m² from 10000 (10 mm apart) to "
+                             "1e+08 (0.1 mm apart), got 1e+308"),
+    ("density: 1.0e-300\n", "density: expected samples per m² from 10000"),
+    ("evaluate: {density: 1.0e+12}\n", "evaluate.density: expected samples per m² from"),
+    ("density: 2\n", "per m², not per mm²: 2 per mm² is 2e+06 per m²"),
+    # was: passed config check, then an IndexError traceback, or "raise the resolution"
+    ("design: {tip: {width: 1.0e+300}}\n", "design.tip.width: expected a side from 0.002 to "
+                                            "0.2 m, got 1e+300"),
+    ("design: {tip: {width: 20, length: 20}}\n", "metres, not millimetres: 20 mm is 0.02 m"),
     ("evaluate: {planner: magic}\n", "planner in realistic, paper, got 'magic'"),
     ("evaluate: {iterations: 1}\n", "iterations (iter) ≥ 2 and ≤ 64"),
     ("evaluate: {pairs: I-II}\n", "evaluate.pairs: expected a non-empty list"),

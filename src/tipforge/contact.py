@@ -23,6 +23,7 @@ from tipforge.defaults import (
     MIN_AREA_POINTS,
     TIP_DEPTH,
     TIP_LENGTH,
+    TIP_SIZE_RANGE,
     TIP_WIDTH,
 )
 from tipforge.errors import ContactAreaError, GeometryError
@@ -41,8 +42,15 @@ class TipShape:
     depth: float = TIP_DEPTH
 
     def __post_init__(self) -> None:
+        low, high = TIP_SIZE_RANGE
         for name in ("width", "length", "depth"):
-            object.__setattr__(self, name, check_positive(getattr(self, name), f"tip {name}"))
+            v = check_positive(getattr(self, name), f"tip {name}")
+            if not low <= v <= high:
+                hint = (f"; metres, not millimetres: {v:g} mm is {v / 1000:g} m"
+                        if low <= v / 1000 <= high else "")
+                raise GeometryError(f"Expected tip {name} from {low:g} to {high:g} m "
+                                    f"(defaults.TIP_SIZE_RANGE), got {v:g}{hint}")
+            object.__setattr__(self, name, v)
 
     @property
     def half_extents(self) -> FloatArray:

@@ -17,6 +17,10 @@ TIP_LENGTH = 0.020
 #: Depth h of the extraction cuboid along Z^F, spanning [-h/2, h/2]. A 90° edge seen along its
 #: bisector rises as z = |x| and reaches 10 mm at x = ±w/2; 25 mm keeps it inside h/2 with margin.
 TIP_DEPTH = 0.025
+#: The sides of the fingertip box a run accepts (m): 2 mm to 0.2 m. A parallel gripper's pad is
+#: a few centimetres; under 2 mm a pad's contact area holds fewer than ``MIN_AREA_POINTS``
+#: samples at the default density, and past 0.2 m a side is a unit slip (20 for 20 mm is 20 m).
+TIP_SIZE_RANGE = (0.002, 0.2)
 
 # --- Surface sampling ---------------------------------------------------------------------
 #: Points per square metre when a mesh is sampled into a point cloud: one point per mm², so a
@@ -29,6 +33,11 @@ SAMPLING_DENSITY = 1.0e6
 #: scale is almost surely wrong (a scan in millimetres read as metres is 10⁶ times the area), and
 #: sampling it would fail as an allocation of terabytes instead of saying so.
 MAX_SURFACE_SAMPLES = 10_000_000
+#: The sampling densities a run accepts (samples per m²): from 1e4 (10 mm spacing: a 20 × 20 mm
+#: pad would see 4 points, fewer than ``MIN_AREA_POINTS``) to 1e8 (0.1 mm spacing: a 20 × 20 mm
+#: area holds 40 000 points, every stage's work grows with it, and it is finer than a scan's
+#: own accuracy). Outside, a unit slip is likelier than a choice (per mm² read as per m²).
+DENSITY_RANGE = (1.0e4, 1.0e8)
 #: Neighbours used to estimate normals of point clouds read from files that carry none
 #: (open3d's hybrid KD-tree search); 30 is open3d's documented example value.
 NORMAL_ESTIMATION_NEIGHBOURS = 30

@@ -11,8 +11,9 @@ seed gives the same perturbations, so two fingertip pairs on one object meet ide
 their outcomes are paired, and "designed beats flat" is decided by an exact McNemar test on the
 discordant pairs (samples where exactly one of the two holds), not by comparing two
 proportions; beside it, a Wilcoxon signed-rank test on the paired per-sample least break forces
-(each pull goes on past the load to the dynamometer's 30 N), which still separates two pairs
-when both hold a light object's load on almost every sample.
+(each pull goes on past the load to the dynamometer's 30 N, or to where it can no longer be
+the sample's least), which still separates two pairs when both hold a light object's load on
+almost every sample.
 """
 
 from __future__ import annotations

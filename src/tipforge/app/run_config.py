@@ -42,12 +42,14 @@ from tipforge.catalog import safe_yaml, show
 from tipforge.defaults import (
     BASIN_HOPS,
     DEFAULT_SEED,
+    DENSITY_RANGE,
     K_MAX,
     PIPELINE_PLANNER_ITERATIONS,
     PIPELINE_ROBUSTNESS_SAMPLES,
     SAMPLING_DENSITY,
     TIP_DEPTH,
     TIP_LENGTH,
+    TIP_SIZE_RANGE,
     TIP_WIDTH,
 )
 from tipforge.errors import TipforgeError
@@ -191,14 +193,14 @@ def run_config(mapping: Mapping[str, Any] | None, source: str = "run configurati
                                   source, "evaluate.robustness_samples"),
         pairs=_pairs(e.get("pairs"), source),
         seed=_count(e.get("seed"), source, "evaluate.seed", optional=True),
-        density=_positive(e.get("density"), source, "evaluate.density", optional=True))
+        density=_density(e.get("density"), source, "evaluate.density", optional=True))
     physics = m.get("physics", False)
     if not isinstance(physics, bool):
         raise _fail(source, "physics", "expected true or false", physics)
     config = RunConfig(training=_path(m.get("training"), source, "training", base),
                        benchmark=_path(m.get("benchmark"), source, "benchmark", base),
                        seed=_count(m.get("seed", DEFAULT_SEED), source, "seed"),
-                       density=_positive(m.get("density", SAMPLING_DENSITY), source, "density"),
+                       density=_density(m.get("density", SAMPLING_DENSITY), source, "density"),
                        design=design, evaluate=evaluate, physics=physics)
     return check_run_config(config, source)
 
@@ -306,6 +308,18 @@ def _positive(value: Any, source: str, key: str, optional: bool = False) -> Any:
     return float(value)
 
 
+def _density(value: Any, source: str, key: str, optional: bool = False) -> Any:
+    """A sampling density within ``defaults.DENSITY_RANGE`` (samples per m²)."""
+    v = _positive(value, source, key, optional)
+    low, high = DENSITY_RANGE
+    if v is not None and not low <= v <= high:
+        hint = (f"; per m², not per mm²: {v:g} per mm² is {v * 1e6:g} per m²"
+                if low <= v * 1e6 <= high else "")
+        raise _fail(source, key, f"expected samples per m² from {low:g} (10 mm apart) to "
+                                 f"{high:g} (0.1 mm apart){hint}", value)
+    return v
+
+
 def _text(value: Any, source: str, key: str) -> str:
     if not isinstance(value, str) or not value:
         raise _fail(source, key, "expected a non-empty string", value)
@@ -332,6 +346,17 @@ def _pairs(value: Any, source: str) -> tuple[str, ...] | None:
 
 def _tip(tip: dict[str, Any], source: str) -> tuple[float, float, float]:
     defaults = dict(zip(_TIP_KEYS, DesignConfig().tip, strict=True))
-    w, length, h = (_positive(tip.get(k, defaults[k]), source, f"design.tip.{k}")
+    w, length, h = (_tip_side(tip.get(k, defaults[k]), source, f"design.tip.{k}")
                     for k in _TIP_KEYS)
     return (w, length, h)
+
+
+def _tip_side(value: Any, source: str, key: str) -> float:
+    """A side of the fingertip box within ``defaults.TIP_SIZE_RANGE`` (m)."""
+    v = float(_positive(value, source, key))
+    low, high = TIP_SIZE_RANGE
+    if not low <= v <= high:
+        hint = (f"; metres, not millimetres: {v:g} mm is {v / 1000:g} m"
+                if low <= v / 1000 <= high else "")
+        raise _fail(source, key, f"expected a side from {low:g} to {high:g} m{hint}", value)
+    return v
