@@ -800,3 +800,40 @@ def test_the_guard_finds_a_server_its_command_left_before_it_was_seen(tmp_path):
                 pass
         top.kill()
         top.wait(timeout=30)
+
+
+@pytest.mark.parametrize(("kind", "name", "content", "says"), [
+    ("mesh", "huge.ply", b"ply\nformat ascii 1.0\nelement vertex 999999999\nproperty float x\n"
+     b"property float y\nproperty float z\nelement face 1\nproperty list uchar int "
+     b"vertex_indices\nend_header\n0 0 0\n", "declares 999,999,999 vertices, more than the "
+     "3,000,000 tipforge reads: decimate it first"),
+    ("mesh", "lying.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+     b"property float y\nproperty float z\nelement face 90000\nproperty list uchar int "
+     b"vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", "declares 90,000 face "
+     "elements, but its"),
+    ("mesh", "big.stl", b"\0" * 80 + (5_200_000).to_bytes(4, "little") + b"\0" * 50,
+     "declares 5,200,000 triangles, more than the 1,000,000 tipforge reads"),
+    ("mesh", "short.stl", b"\0" * 80 + (1000).to_bytes(4, "little") + b"\0" * 50,
+     "declares 1,000 triangles, but its 134 bytes hold at most 1"),
+    ("cloud", "huge.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 99999999\n"
+     b"property float x\nproperty float y\nproperty float z\nend_header\n" + b"\0" * 6000,
+     "declares 99,999,999 points, more than the 2,000,000 tipforge reads: thin it first"),
+    ("cloud", "huge.pcd", b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+     b"COUNT 1 1 1\nWIDTH 3000000\nHEIGHT 1\nPOINTS 3000000\nDATA ascii\n0 0 0\n",
+     "declares 3,000,000 points, more than the 2,000,000"),
+])
+def test_files_that_declare_more_than_they_or_tipforge_hold_are_refused_before_reading(
+        tmp_path, kind, name, content, says):
+    """The counts a PLY, PCD or binary STL header declares are checked against documented
+    bounds (tipforge.file_counts) and against what the file's bytes hold, before any reader
+    allocates (was: std::bad_alloc for a 130-byte PLY declaring a billion vertices, 2.5 GB
+    for one declaring 100 M, a 5.2 M-face mesh through catalog check at 4.9 GB): `catalog
+    check` refuses in one line naming the object, the file and the bound, exit 2."""
+    (tmp_path / name).write_bytes(content)
+    entry = "mesh" if kind == "mesh" else "cloud"
+    (tmp_path / "cat.yaml").write_text(f"catalog: big\nobjects:\n  - name: scan\n"
+                                       f"    {entry}: {{path: {name}}}\n")
+    result = runner.invoke(app, ["catalog", "check", str(tmp_path / "cat.yaml")])
+    assert result.exit_code == 2, result.output
+    line = _one_line_error(result.output)
+    assert "'scan'" in line and name in line and says in line, line

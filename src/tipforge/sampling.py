@@ -28,6 +28,7 @@ from tipforge.defaults import (
     SAMPLING_DENSITY,
 )
 from tipforge.errors import GeometryError
+from tipforge.file_counts import check_cloud_file
 
 
 @dataclass(frozen=True)
@@ -261,6 +262,7 @@ def load_point_cloud(path: str | Path, orient_towards_outside: bool = True,
         raise GeometryError(f"Point cloud file {str(p)!r} does not exist")
     if p.suffix.lower() not in {".ply", ".pcd"}:  # catalog.CLOUD_SUFFIXES
         raise GeometryError(f"Expected a .ply or .pcd point cloud, got {p.name!r}")
+    check_cloud_file(p)  # what the file declares, before open3d allocates for it
     cloud, raw = _read_points(p, name)
     # scaled before the checks: a scale can take points beyond float's range or to one place
     points = check_cloud(raw * float(scale), name)

@@ -10,6 +10,7 @@ import trimesh
 
 from tipforge.catalog import CatalogObject
 from tipforge.errors import GeometryError
+from tipforge.file_counts import check_mesh_file
 from tipforge.sampling import check_mesh
 
 
@@ -76,6 +77,11 @@ def build_mesh(obj: CatalogObject) -> trimesh.Trimesh:
     if obj.shape is not None:
         mesh = build_shape(obj.shape)
     elif obj.mesh is not None:
+        try:  # what the file declares, before a reader allocates for it
+            check_mesh_file(obj.mesh.path)
+        except (GeometryError, OSError) as exc:
+            why = exc if isinstance(exc, GeometryError) else f"cannot read it: {exc.strerror}"
+            raise GeometryError(f"object {obj.name!r}: mesh file: {why}") from None
         try:
             # trimesh's processing silently drops non-finite vertices: look at them unprocessed
             raw = trimesh.load(obj.mesh.path, force="mesh", process=False)
