@@ -25,7 +25,8 @@ TEST_WORKERS ?= 2
 .PHONY: run test quick lint typecheck bench server lock test-latest clean
 
 $(UV): scripts/uv.txt
-	$(PYTHON) -m pip install -q --disable-pip-version-check --require-hashes --no-deps \
+	PIP_ROOT_USER_ACTION=ignore $(PYTHON) -m pip install -q --disable-pip-version-check \
+		--require-hashes --no-deps \
 		--upgrade --target $(TOOLS) -r scripts/uv.txt
 	touch $@
 

@@ -20,5 +20,13 @@ if [ "$(id -u)" -ne 0 ]; then
 fi
 echo "installing Debian packages: ${need[*]}"
 export DEBIAN_FRONTEND=noninteractive
-apt-get update -qq
-apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+# apt and debconf talk on stderr even when quiet ("debconf: delaying package configuration"):
+# their output is shown only when the install fails
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+if ! { apt-get update -qq && apt-get install -y -qq --no-install-recommends "${need[@]}"; } \
+    >"$log" 2>&1; then
+  cat "$log" >&2
+  echo "tipforge: installing ${need[*]} failed (apt-get's output above)" >&2
+  exit 1
+fi

@@ -837,3 +837,20 @@ def test_files_that_declare_more_than_they_or_tipforge_hold_are_refused_before_r
     assert result.exit_code == 2, result.output
     line = _one_line_error(result.output)
     assert "'scan'" in line and name in line and says in line, line
+
+
+def test_a_malformed_cloud_is_one_line_with_rplys_reason_and_no_stray_line(tmp_path, capfd):
+    """open3d's PLY reader (RPly) prints its errors on file descriptor 2, past Python (was: a
+    stray "RPly: Error reading ..." line beside the one-line error): its reason is in the one
+    line, and nothing else reaches the descriptor."""
+    (tmp_path / "bad.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x"
+                                      "\nproperty float y\nproperty float z\nend_header\n0 0 0\n"
+                                      "1 x 0\n")
+    (tmp_path / "cat.yaml").write_text("catalog: c\nobjects:\n  - name: b\n"
+                                       "    cloud: {path: bad.ply}\n")
+    capfd.readouterr()
+    result = runner.invoke(app, ["catalog", "check", str(tmp_path / "cat.yaml")])
+    assert result.exit_code == 2, result.output
+    line = _one_line_error(result.output)
+    assert "RPly: Error reading 'y' of 'vertex' number 1" in line and "'b'" in line
+    assert "RPly" not in capfd.readouterr().err

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import re
 import sys
 import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -189,10 +191,39 @@ def _read_cloud(path: Path) -> tuple[Any, str]:
     with _READ_LOCK:
         log = _ThreadLog(sys.stdout)
         with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Warning), \
-                contextlib.redirect_stdout(log):
+                contextlib.redirect_stdout(log), _c_stderr() as c_lines:
             cloud = o3d.io.read_point_cloud(path, remove_nan_points=False,
                                             remove_infinite_points=False)
-    return cloud, _open3d_message(log.getvalue())
+    said = "; ".join(filter(None, [_open3d_message(log.getvalue()),
+                                   *(line for line in c_lines if line.startswith("RPly"))]))
+    return cloud, said
+
+
+@contextlib.contextmanager
+def _c_stderr() -> Iterator[list[str]]:
+    """Catch what C code writes to file descriptor 2 while the block runs, into the list it
+    yields (filled when the block ends): open3d's PLY reader (RPly) prints its errors there,
+    past Python's ``sys.stderr``, so they came out as stray lines beside the one-line error.
+    What is not RPly's is written back to stderr."""
+    import tempfile
+
+    lines: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as caught:
+        os.dup2(caught.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            caught.seek(0)
+            text = caught.read().decode("utf-8", "replace")
+            lines.extend(line.strip() for line in text.splitlines() if line.strip())
+            rest = "".join(f"{line}\n" for line in text.splitlines()
+                           if line.strip() and not line.strip().startswith("RPly"))
+            if rest:
+                os.write(2, rest.encode())
 
 
 def _ascii_pcd_problem(path: Path) -> str:
