@@ -11,7 +11,7 @@ from contextlib import contextmanager
 
 import typer
 
-from tipforge.errors import EnvironmentFault, TipforgeError
+from tipforge.errors import ENVIRONMENT_ERRNOS, EnvironmentFault, TipforgeError
 
 
 class CommandExit(Exception):
@@ -22,10 +22,6 @@ class CommandExit(Exception):
         self.code, self.line = code, line
 
 
-#: Errors of the machine the command runs on, said in one line (exit 1) instead of a
-#: traceback: a full disk or quota, a read-only file system, no permission.
-ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES,
-                                errno.EPERM})
 
 
 @contextmanager

@@ -854,3 +854,28 @@ def test_a_malformed_cloud_is_one_line_with_rplys_reason_and_no_stray_line(tmp_p
     line = _one_line_error(result.output)
     assert "RPly: Error reading 'y' of 'vertex' number 1" in line and "'b'" in line
     assert "RPly" not in capfd.readouterr().err
+
+
+def test_the_console_shows_bad_input_and_the_machines_faults_in_one_line_and_bugs_in_full():
+    """Prefect logs a failed task with its exception: on the console (flows.logs.ConsoleHandler)
+    bad input and the machine's own faults (a full disk, a read-only place; were: six
+    tracebacks before the command's one line) are their message alone, and a bug keeps its
+    traceback."""
+    import logging
+
+    from flows.logs import ConsoleHandler
+
+    handler = ConsoleHandler()
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    for exc, traced in ((TipforgeError("object 'x': bad"), False),
+                        (OSError(errno.ENOSPC, "No space left on device", "/r/p.parquet"), False),
+                        (OSError(errno.EROFS, "Read-only file system", "/r"), False),
+                        (OSError(errno.ENOENT, "No such file", "/r"), True),
+                        (ValueError("a bug"), True)):
+        try:
+            raise exc
+        except BaseException:
+            record = logging.LogRecord("prefect", logging.ERROR, __file__, 1,
+                                       "Task run failed", None, sys.exc_info())
+        text = handler.format(record)
+        assert ("Traceback" in text) is traced, (exc, text)
