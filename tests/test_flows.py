@@ -64,6 +64,24 @@ def designed_run(designs: Path, tmp_path: Path) -> Path:
     return run
 
 
+def evaluating(run: Path, tmp_path: Path, env: dict[str, str]
+               ) -> tuple[list[str], subprocess.Popen]:
+    """`tipforge evaluate` of ``run`` on the good benchmark, two pairs (6 plans), started in a
+    session of its own and returned once its first plan is in: the command and the process."""
+    bench = tmp_path / "good.yaml"
+    bench.write_text(GOOD_BENCHMARK)
+    cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
+           "--pair", "II-III", "--seed", "3", *FLOW_EVALUATE_ARGS]
+    process = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True, cwd=ROOT)
+    deadline = time.monotonic() + 300
+    while len(plan_parts.finished_plans(run)) < 1:
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    return cmd, process
+
+
 def flow_runs(flow_name: str, run_dir: Path) -> list[Any]:
     """Flow runs of ``flow_name`` on ``run_dir``, newest first."""
     from prefect.client.orchestration import get_client
@@ -556,17 +574,7 @@ def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
     import psutil
 
     run = designed_run(designs, tmp_path)
-    bench = tmp_path / "good.yaml"
-    bench.write_text(GOOD_BENCHMARK)
-    cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
-           "--pair", "II-III", "--seed", "3", *FLOW_EVALUATE_ARGS]
-    first = subprocess.Popen(cmd, env=prefect_api, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=ROOT)
-    deadline = time.monotonic() + 300
-    while len(plan_parts.finished_plans(run)) < 1:
-        assert first.poll() is None, first.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.1)
+    cmd, first = evaluating(run, tmp_path, prefect_api)
     family = psutil.Process(first.pid).children(recursive=True)
     at_signal = len(plan_parts.finished_plans(run))
     number = getattr(signal, stop)
@@ -851,19 +859,10 @@ def test_a_server_that_dies_mid_run_ends_the_command_in_one_line_and_the_run_res
         return server
 
     run = designed_run(designs, tmp_path)
-    bench = tmp_path / "good.yaml"
-    bench.write_text(GOOD_BENCHMARK)
-    cmd = [TIPFORGE, "evaluate", str(run), "--benchmark", str(bench), "--pair", "I-II",
-           "--pair", "II-III", "--seed", "3", *FLOW_EVALUATE_ARGS]
     server = start_server()
-    first = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True, cwd=ROOT)
+    first = None
     try:
-        deadline = time.monotonic() + 300
-        while len(plan_parts.finished_plans(run)) < 1:
-            assert first.poll() is None, first.communicate()
-            assert time.monotonic() < deadline
-            time.sleep(0.1)
+        cmd, first = evaluating(run, tmp_path, env)
         family = psutil.Process(first.pid).children(recursive=True)
         os.killpg(server.pid, signal.SIGKILL)
         server.wait(timeout=30)
@@ -871,7 +870,7 @@ def test_a_server_that_dies_mid_run_ends_the_command_in_one_line_and_the_run_res
         out, err = first.communicate(timeout=API_GONE_AFTER_S + 120)
         print(f"server gone to exit: {time.monotonic() - t0:.1f} s")
     finally:
-        if first.poll() is None:
+        if first is not None and first.poll() is None:
             first.kill()
     assert first.returncode == API_GONE_EXIT, out + err
     assert time.monotonic() - t0 < API_GONE_AFTER_S + 3 * API_WATCH_EVERY_S + 30
