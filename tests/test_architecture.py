@@ -58,7 +58,8 @@ def test_the_core_imports_one_way():
         for m in graph.get(todo.pop(), set()) - reach:
             reach.add(m)
             todo.append(m)
-    assert not reach & {"tipforge.stability", "tipforge.equilibrium", "tipforge.grasp_planning"}
+    assert not reach & {"tipforge.stability", "tipforge.equilibrium", "tipforge.pulls",
+                        "tipforge.grasp_planning"}
     assert "tipforge.stability" in graph["tipforge.grasp_planning"]
     # nothing in the core or the application layer reaches the orchestration or the report
     for path in CORE.rglob("*.py"):

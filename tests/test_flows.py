@@ -569,8 +569,8 @@ def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
     sends), or SIGTERM to the command alone (what `timeout`, systemd, Kubernetes and SLURM
     send; Prefect's flow engine used to take it: a crash report, then a wait on the task
     threads): it exits at once, planning nothing more, with one line, exit 128 + the signal,
-    the run and its stage recorded interrupted, no process of its own left; after Ctrl-C the
-    same command resumes (the same path after either signal)."""
+    the run and its stage recorded interrupted, no process of its own left; the same command
+    resumes."""
     import psutil
 
     run = designed_run(designs, tmp_path)
@@ -596,8 +596,6 @@ def test_ctrl_c_stops_at_once_in_one_line_and_the_run_resumes(
     manifest = runs.read_manifest(run)
     assert manifest["status"] == "interrupted"
     assert manifest["stages"][-1]["status"] == "interrupted"
-    if stop == "SIGTERM":
-        return
     again = subprocess.run(cmd, env=prefect_api, capture_output=True, text=True, cwd=ROOT,
                            timeout=600)
     assert again.returncode == 0, again.stdout + again.stderr

@@ -67,13 +67,11 @@ from numpy.typing import ArrayLike
 from tipforge.checks import FloatArray, check_vector
 from tipforge.defaults import DYNAMOMETER_LIMIT, GRIP_FORCE, MU, SAMPLING_DENSITY
 from tipforge.equilibrium import (
-    PULL_ANGLE,
     SETTLE_ANGLE,
     SETTLE_REACH,
     Hold,
     Holds,
     Settling,
-    follow,
     settle,
 )
 from tipforge.errors import TipforgeError
@@ -81,6 +79,7 @@ from tipforge.fingertip import Design
 from tipforge.frames import finger_frames
 from tipforge.pads import Grip, Pad, PadError, object_raster
 from tipforge.printing import BaseSpec
+from tipforge.pulls import PULL_ANGLE, follow
 from tipforge.rest_friction import relax_friction
 from tipforge.sampling import PointCloud, centre_of_mass, check_mesh, sample_surface
 
@@ -258,7 +257,7 @@ def break_forces(hs: Holds, directions: FloatArray, params: StabilityParams,
     its rest pose, the settlings, and the turn at each break (rad), (G, D) each; a grasp with
     no rest pose holds nothing. ``hold_at``: a pull that resists this load stops there. With
     ``least`` only each grasp's least force over its directions is exact (the others are
-    lower bounds at or above it: :func:`tipforge.equilibrium.follow`)."""
+    lower bounds at or above it: :func:`tipforge.pulls.follow`)."""
     rests = settle(hs)
     hs = relax_friction(hs, rests)
     count, dirs = len(hs), directions.shape[1]
