@@ -95,7 +95,7 @@ def test_a_file_resolves_its_paths_against_its_folder(tmp_path: Path):
     ("density: 2\n", "per m², not per mm²: 2 per mm² is 2e+06 per m²"),
     # was: passed config check, then an IndexError traceback, or "raise the resolution"
     ("design: {tip: {width: 1.0e+300}}\n", "design.tip.width: expected a side from 0.002 to "
-                                            "0.2 m, got 1e+300"),
+                                            "0.2 m (defaults.TIP_SIZE_RANGE), got 1e+300"),
     ("design: {tip: {width: 20, length: 20}}\n", "metres, not millimetres: 20 mm is 0.02 m"),
     ("evaluate: {planner: magic}\n", "planner in realistic, paper, got 'magic'"),
     ("evaluate: {iterations: 1}\n", "iterations (iter) ≥ 2 and ≤ 64"),

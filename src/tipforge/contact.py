@@ -30,6 +30,17 @@ from tipforge.errors import ContactAreaError, GeometryError
 from tipforge.frames import contact_frame
 
 
+def tip_side_problem(side: float) -> str:
+    """"" for a side of the fingertip box within ``defaults.TIP_SIZE_RANGE`` (m), else what
+    was expected, with a units hint where the value reads as millimetres."""
+    low, high = TIP_SIZE_RANGE
+    if low <= side <= high:
+        return ""
+    hint = (f"; metres, not millimetres: {side:g} mm is {side / 1000:g} m"
+            if low <= side / 1000 <= high else "")
+    return f"from {low:g} to {high:g} m (defaults.TIP_SIZE_RANGE){hint}"
+
+
 @dataclass(frozen=True)
 class TipShape:
     """The fingertip's box: ``width`` w along X^F, ``length`` l along Y^F, ``depth`` h along Z^F.
@@ -42,14 +53,11 @@ class TipShape:
     depth: float = TIP_DEPTH
 
     def __post_init__(self) -> None:
-        low, high = TIP_SIZE_RANGE
         for name in ("width", "length", "depth"):
             v = check_positive(getattr(self, name), f"tip {name}")
-            if not low <= v <= high:
-                hint = (f"; metres, not millimetres: {v:g} mm is {v / 1000:g} m"
-                        if low <= v / 1000 <= high else "")
-                raise GeometryError(f"Expected tip {name} from {low:g} to {high:g} m "
-                                    f"(defaults.TIP_SIZE_RANGE), got {v:g}{hint}")
+            wrong = tip_side_problem(v)
+            if wrong:
+                raise GeometryError(f"Expected tip {name} {wrong}, got {v:g}")
             object.__setattr__(self, name, v)
 
     @property

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tipforge.catalog import safe_yaml, show
+from tipforge.contact import tip_side_problem
 from tipforge.defaults import (
     BASIN_HOPS,
     DEFAULT_SEED,
@@ -49,7 +50,6 @@ from tipforge.defaults import (
     SAMPLING_DENSITY,
     TIP_DEPTH,
     TIP_LENGTH,
-    TIP_SIZE_RANGE,
     TIP_WIDTH,
 )
 from tipforge.errors import TipforgeError
@@ -354,9 +354,7 @@ def _tip(tip: dict[str, Any], source: str) -> tuple[float, float, float]:
 def _tip_side(value: Any, source: str, key: str) -> float:
     """A side of the fingertip box within ``defaults.TIP_SIZE_RANGE`` (m)."""
     v = float(_positive(value, source, key))
-    low, high = TIP_SIZE_RANGE
-    if not low <= v <= high:
-        hint = (f"; metres, not millimetres: {v:g} mm is {v / 1000:g} m"
-                if low <= v / 1000 <= high else "")
-        raise _fail(source, key, f"expected a side from {low:g} to {high:g} m{hint}", value)
+    wrong = tip_side_problem(v)
+    if wrong:
+        raise _fail(source, key, f"expected a side {wrong}", value)
     return v

@@ -268,13 +268,12 @@ class RunInUseError(TipforgeError):
 
 
 @contextmanager
-def held(run_dir: str | Path, command: str = "this command") -> Iterator[None]:
-    """Hold the run directory for one command (``command`` names it in the message) while it
-    changes it: a second command on the same run is refused in one line instead of planning
-    everything twice beside it. The lock is the kernel's ``flock`` on the directory itself
-    (no lock file to leave behind), released when the holder exits, however it ends:
-    ``kill -9`` included. A directory that does not exist is not held (the command's own
-    checks say so)."""
+def held(run_dir: str | Path) -> Iterator[None]:
+    """Hold the run directory for one command while it changes it: a second command on the
+    same run is refused in one line instead of planning everything twice beside it. The lock
+    is the kernel's ``flock`` on the directory itself (no lock file to leave behind), released
+    when the holder exits, however it ends: ``kill -9`` included. A directory that does not
+    exist is not held (the command's own checks say so)."""
     path = Path(run_dir)
     if not path.is_dir():
         yield
@@ -287,7 +286,7 @@ def held(run_dir: str | Path, command: str = "this command") -> Iterator[None]:
             doing = _what_runs(path)
             raise RunInUseError(
                 f"run directory {path} is in use by another tipforge command"
-                f"{' (' + doing + ')' if doing else ''}: run {command} again when it has "
+                f"{' (' + doing + ')' if doing else ''}: run this command again when it has "
                 f"finished") from None
         yield
     finally:
@@ -298,12 +297,12 @@ def _what_runs(run_dir: Path) -> str:
     """What the run's manifest says is running on it, for a message ("" where it says
     nothing; never raises)."""
     try:
-        manifest = json.loads((run_dir / MANIFEST).read_text(encoding="utf-8"))
-        stages = [f"{s.get('stage')} since {s.get('started')}"
-                  for s in manifest.get("stages", []) if s.get("status") == "running"]
-        pid = (manifest.get("owner") or {}).get("pid")
-    except (OSError, ValueError, AttributeError, RecursionError):
+        manifest = read_manifest(run_dir, settle=False)
+    except StoreError:
         return ""
+    stages = [f"{s.get('stage')} since {s.get('started')}"
+              for s in manifest.get("stages", []) if s.get("status") == "running"]
+    pid = (manifest.get("owner") or {}).get("pid")
     return ", ".join(stages) + (f", pid {pid}" if stages and pid else "")
 
 
