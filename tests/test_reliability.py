@@ -383,7 +383,8 @@ def test_a_runs_root_that_is_a_file_is_one_line_and_makes_nothing(prefect_api, t
     assert f.read_text() == "a file"
 
 
-def test_runs_root_urls_mean_what_rfc_8089_says_or_are_one_line(tmp_path, monkeypatch):
+def test_runs_root_urls_mean_what_rfc_8089_says_or_are_one_line(prefect_api, tmp_path,
+                                                                 monkeypatch):
     """file:// URLs as RFC 8089 reads them: percent-escapes decoded, ``localhost`` is this
     machine, another host is refused (it was written to ./otherhost/...); a root where no
     directory can be made (under /proc, a 300-character name) is one line, exit 2, not a
@@ -645,7 +646,8 @@ def test_a_binary_or_non_utf8_yaml_file_is_one_line(tmp_path, content):
     (["--evaluate-run-dir", "{missing}"], "expected a run directory with fingertip designs, "
                                           "but {missing}/fingertips.parquet is not there"),
 ])
-def test_serve_refuses_bad_options_first_in_one_line(tmp_path, monkeypatch, args, says):
+def test_serve_refuses_bad_options_first_in_one_line(prefect_api, tmp_path, monkeypatch, args,
+                                                    says):
     """`tipforge serve`'s schedules and its evaluate run are checked before any server is
     asked (here none is set: that error would come next), one line, exit 2, nothing made."""
     monkeypatch.delenv("PREFECT_API_URL", raising=False)
@@ -856,11 +858,12 @@ def test_a_malformed_cloud_is_one_line_with_rplys_reason_and_no_stray_line(tmp_p
     assert "RPly" not in capfd.readouterr().err
 
 
-def test_the_console_shows_bad_input_and_the_machines_faults_in_one_line_and_bugs_in_full():
+def test_the_console_shows_bad_input_and_the_machines_faults_in_one_line_and_bugs_in_full(
+        prefect_api):
     """Prefect logs a failed task with its exception: on the console (flows.logs.ConsoleHandler)
     bad input and the machine's own faults (a full disk, a read-only place; were: six
     tracebacks before the command's one line) are their message alone, and a bug keeps its
-    traceback."""
+    traceback. (``prefect_api``: flows.logs imports Prefect, after the session's settings.)"""
     import logging
 
     from flows.logs import ConsoleHandler
