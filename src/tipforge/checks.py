@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tipforge.defaults import TIP_SIZE_RANGE
 from tipforge.errors import GeometryError
 
 FloatArray = NDArray[np.float64]
@@ -63,3 +64,14 @@ def check_seed(seed: object, name: str = "seed") -> int:
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise GeometryError(f"Expected {name} to be an integer ≥ 0, got {seed!r}")
     return int(seed)
+
+
+def tip_side_problem(side: float) -> str:
+    """"" for a side of the fingertip box within ``defaults.TIP_SIZE_RANGE`` (m), else what
+    was expected, with a units hint where the value reads as millimetres."""
+    low, high = TIP_SIZE_RANGE
+    if low <= side <= high:
+        return ""
+    hint = (f"; metres, not millimetres: {side:g} mm is {side / 1000:g} m"
+            if low <= side / 1000 <= high else "")
+    return f"from {low:g} to {high:g} m (defaults.TIP_SIZE_RANGE){hint}"

@@ -17,28 +17,22 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from tipforge.checks import FloatArray, check_points, check_positive, check_vector
+from tipforge.checks import (
+    FloatArray,
+    check_points,
+    check_positive,
+    check_vector,
+    tip_side_problem,
+)
 from tipforge.defaults import (
     FACING_FILTER,
     MIN_AREA_POINTS,
     TIP_DEPTH,
     TIP_LENGTH,
-    TIP_SIZE_RANGE,
     TIP_WIDTH,
 )
 from tipforge.errors import ContactAreaError, GeometryError
 from tipforge.frames import contact_frame
-
-
-def tip_side_problem(side: float) -> str:
-    """"" for a side of the fingertip box within ``defaults.TIP_SIZE_RANGE`` (m), else what
-    was expected, with a units hint where the value reads as millimetres."""
-    low, high = TIP_SIZE_RANGE
-    if low <= side <= high:
-        return ""
-    hint = (f"; metres, not millimetres: {side:g} mm is {side / 1000:g} m"
-            if low <= side / 1000 <= high else "")
-    return f"from {low:g} to {high:g} m (defaults.TIP_SIZE_RANGE){hint}"
 
 
 @dataclass(frozen=True)

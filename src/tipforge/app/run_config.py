@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tipforge.catalog import safe_yaml, show
-from tipforge.contact import tip_side_problem
+from tipforge.checks import tip_side_problem
 from tipforge.defaults import (
     BASIN_HOPS,
     DEFAULT_SEED,
