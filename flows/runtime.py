@@ -130,16 +130,38 @@ API_HEALTH_TIMEOUT_S = 10.0
 API_WATCH_EVERY_S = 5.0
 API_WATCH_TIMEOUT_S = 5.0
 API_GONE_AFTER_S = 30.0
+#: The environment variable that sets that silence instead (seconds, from API_WATCH_EVERY_S
+#: to a day): longer for a server behind a slow or flaky network, shorter to give up sooner.
+API_PATIENCE_VARIABLE = "TIPFORGE_API_PATIENCE_S"
+API_PATIENCE_RANGE = (API_WATCH_EVERY_S, 86_400.0)
 #: The exit code of a command whose API went away (sysexits.h's EX_UNAVAILABLE).
 API_GONE_EXIT = 69
+
+
+def api_patience() -> float:
+    """Seconds the API may stay silent while a command runs: ``TIPFORGE_API_PATIENCE_S`` if
+    set (within ``API_PATIENCE_RANGE``), else ``API_GONE_AFTER_S``."""
+    given = os.environ.get(API_PATIENCE_VARIABLE, "").strip()
+    if not given:
+        return API_GONE_AFTER_S
+    low, high = API_PATIENCE_RANGE
+    try:
+        value = float(given)
+    except ValueError:
+        value = float("nan")
+    if not low <= value <= high:  # NaN fails too
+        raise TipforgeError(f"{API_PATIENCE_VARIABLE}: expected seconds from {low:g} to "
+                            f"{high:g}, got {given!r}")
+    return value
 
 
 class ApiWatch:
     """The API's health while a command runs: called every ``API_WATCH_EVERY_S`` from the
     main thread, it returns "" while the API in ``PREFECT_API_URL`` answers, and why it went
-    away once it has not answered for ``API_GONE_AFTER_S``."""
+    away once it has not answered for :func:`api_patience` seconds."""
 
     def __init__(self) -> None:
+        self.patience = api_patience()
         self.url = os.environ.get("PREFECT_API_URL", "").rstrip("/")
         self.last_answer = time.monotonic()
         self.last_check = 0.0
@@ -161,7 +183,7 @@ class ApiWatch:
         except (httpx.HTTPError, ValueError) as exc:
             self.why = f"{type(exc).__name__}: {str(exc)[:80] or 'no answer'}"
         silent = time.monotonic() - self.last_answer
-        if silent < API_GONE_AFTER_S:
+        if silent < self.patience:
             return ""
         return (f"the Prefect API at {self.url} has not answered for {silent:.0f} s "
                 f"({self.why})")
@@ -169,7 +191,9 @@ class ApiWatch:
 
 def check_api_reachable() -> None:
     """The Prefect API in ``PREFECT_API_URL``, if one is set, answers its health check (GET
-    ``<url>/health`` is ``true``); otherwise one line saying what is there, before any work."""
+    ``<url>/health`` is ``true``); otherwise one line saying what is there, before any work.
+    The API watch's patience is checked here too, for the same reason."""
+    api_patience()
     url = os.environ.get("PREFECT_API_URL", "").rstrip("/")
     if not url:
         return

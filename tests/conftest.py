@@ -127,6 +127,9 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 #: end-to-end test runs the default through the flows (tests/test_flows.py, the ephemeral API).
 FLOW_ROBUSTNESS_SAMPLES = 4
 FLOW_EVALUATE_ARGS = ("--planner", "paper", "--robustness-samples", str(FLOW_ROBUSTNESS_SAMPLES))
+#: Their whole runs design with no basin hops (``--hops 0``: the SQP's 4 starts, 4.5 s against
+#: 11 s for the default 12 hops here); the hops are tested in tests/test_fingertip.py.
+FLOW_RUN_ARGS = ("--hops", "0", *FLOW_EVALUATE_ARGS)
 
 
 @pytest.fixture
@@ -271,7 +274,7 @@ def pipeline_run(prefect_api: dict[str, str],
     (base / "cat" / "broken.stl").write_text("solid nothing\nendsolid nothing\n")
     runs = base / "runs"
     result = CliRunner().invoke(app, ["run", "--runs-root", runs.as_uri(), "--benchmark",
-                                      str(base / "cat" / "small.yaml"), *FLOW_EVALUATE_ARGS])
+                                      str(base / "cat" / "small.yaml"), *FLOW_RUN_ARGS])
     (run,) = list(runs.glob("run-*"))
     return PipelineRun(run_dir=run, runs_root=runs, benchmark=base / "cat" / "small.yaml",
                        output=result.output, exit_code=result.exit_code)

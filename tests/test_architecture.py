@@ -215,7 +215,7 @@ def test_a_bug_inside_a_plan_is_an_internal_error_not_bad_input(prefect_api, mon
     result = CliRunner().invoke(app, ["run", "--runs-root", str(tmp_path / "runs"),
                                       "--benchmark", str(bench), "--pair", "flat-flat",
                                       "--pair", "I-I", "--robustness-samples", "2",
-                                      "--planner", "paper"])
+                                      "--planner", "paper", "--hops", "0"])
     assert result.exit_code == 1, result.output
     (run,) = (tmp_path / "runs").glob("run-*")
     # the bug's traceback is in the run's log (the console shows it too:

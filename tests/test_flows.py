@@ -26,6 +26,7 @@ from tests.conftest import (
     EPHEMERAL_PREFECT_HOME,
     FLOW_EVALUATE_ARGS,
     FLOW_ROBUSTNESS_SAMPLES,
+    FLOW_RUN_ARGS,
     ROOT,
     PipelineRun,
     free_port,
@@ -128,7 +129,7 @@ def test_cached_rerun_reuses_every_finished_plan(pipeline_run: PipelineRun):
     first = pipeline_run.run_dir
     again = CliRunner().invoke(app, ["run", "--runs-root", str(pipeline_run.runs_root),
                                      "--benchmark", str(pipeline_run.benchmark),
-                                     *FLOW_EVALUATE_ARGS])
+                                     *FLOW_RUN_ARGS])
     assert again.exit_code == 1, again.output  # the broken scan still fails
     (second,) = [r for r in pipeline_run.runs_root.glob("run-*") if r != first]
     a = store.read_table(first, "plans").to_pandas().sort_values(["object", "pair"])
@@ -672,7 +673,7 @@ def test_k_sweep_designs_every_k_on_the_same_areas_and_says_which_holds_most(
         assert not runs_root.exists() or not any(runs_root.iterdir())  # before any work
     result = CliRunner().invoke(app, ["run", "--runs-root", str(runs_root), "--benchmark",
                                       str(tmp_path / "one.yaml"), "--k-sweep", "1..2",
-                                      "--hops", "0", *FLOW_EVALUATE_ARGS])
+                                      *FLOW_RUN_ARGS])
     assert result.exit_code == 0, result.output
     (sweep_dir,) = runs_root.glob("sweep-*")
     table = store.read_table(sweep_dir, "sweep").to_pandas()
@@ -834,18 +835,21 @@ def test_a_server_that_dies_mid_run_ends_the_command_in_one_line_and_the_run_res
     API watch's bound (30 s of silence, checked every 5 s) it records the run interrupted,
     says so in one line and exits 69 (EX_UNAVAILABLE), keeping every finished plan; with a
     server back, the same command resumes. A server of its own (the session's cannot die),
-    its database copied from the session's home so it starts without migrating."""
+    its database copied from the session's home so it starts without migrating; the watch's
+    patience is the user's setting TIPFORGE_API_PATIENCE_S at 10 s (the default's 30 s
+    differs only in the number)."""
     import psutil
 
-    from flows.runtime import API_GONE_AFTER_S, API_GONE_EXIT, API_WATCH_EVERY_S
+    from flows.runtime import API_GONE_EXIT, API_PATIENCE_VARIABLE, API_WATCH_EVERY_S
     from tests.conftest import IDLE_SERVICES_OFF, TEST_PREFECT_HOME, wait_http
 
     home = tmp_path / "home"
     home.mkdir()
     shutil.copy(TEST_PREFECT_HOME / "prefect.db", home / "prefect.db")
     port = free_port()
+    patience = 10.0
     env = {**prefect_api, "PREFECT_HOME": str(home),
-           "PREFECT_API_URL": f"http://127.0.0.1:{port}/api"}
+           "PREFECT_API_URL": f"http://127.0.0.1:{port}/api", API_PATIENCE_VARIABLE: "10"}
 
     def start_server() -> subprocess.Popen:
         server = subprocess.Popen(
@@ -865,13 +869,13 @@ def test_a_server_that_dies_mid_run_ends_the_command_in_one_line_and_the_run_res
         os.killpg(server.pid, signal.SIGKILL)
         server.wait(timeout=30)
         t0 = time.monotonic()
-        out, err = first.communicate(timeout=API_GONE_AFTER_S + 120)
+        out, err = first.communicate(timeout=patience + 120)
         print(f"server gone to exit: {time.monotonic() - t0:.1f} s")
     finally:
         if first is not None and first.poll() is None:
             first.kill()
     assert first.returncode == API_GONE_EXIT, out + err
-    assert time.monotonic() - t0 < API_GONE_AFTER_S + 3 * API_WATCH_EVERY_S + 30
+    assert time.monotonic() - t0 < patience + 3 * API_WATCH_EVERY_S + 30
     line = err.strip().splitlines()[-1]
     assert line.startswith(f"tipforge: error: the Prefect API at http://127.0.0.1:{port}/api "
                            f"has not answered for "), err

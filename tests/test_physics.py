@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from tests.conftest import FLOW_EVALUATE_ARGS
+from tests.conftest import FLOW_RUN_ARGS
 from tests.test_stability import BOX, BOX_GRASP, FLAT, TIP, groove
 from tipforge import physics
 from tipforge.physics_agreement import choice_check
@@ -184,7 +184,7 @@ def test_a_run_with_the_physics_option_checks_its_plans(prefect_api, tmp_path):
                    "    shape: {type: box, extents: [0.04, 0.05, 0.06]}\n")
     result = CliRunner().invoke(app, ["run", "--runs-root", str(tmp_path / "runs"),
                                       "--benchmark", str(cat), "--physics", "--iterations", "5",
-                                      *FLOW_EVALUATE_ARGS])
+                                      *FLOW_RUN_ARGS])
     assert result.exit_code == 0, result.output
     (run,) = (tmp_path / "runs").glob("run-*")
     check = store.read_table(run, "physics_check").to_pandas()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -531,6 +532,31 @@ def test_an_api_url_with_no_prefect_behind_it_is_one_line_before_any_run(tmp_pat
     finally:
         if server is not None:
             server.shutdown()
+
+
+@pytest.mark.parametrize("given", ["soon", "nan", "0", "4", "1e9", "-30"])
+def test_the_api_watchs_patience_outside_its_range_is_one_line(monkeypatch, given):
+    """TIPFORGE_API_PATIENCE_S must be seconds within API_PATIENCE_RANGE: anything else is
+    refused by the check every command makes before any work, naming the variable and the
+    value; unset, the documented default; within the range, the given seconds."""
+    from flows.runtime import (
+        API_GONE_AFTER_S,
+        API_PATIENCE_VARIABLE,
+        ApiWatch,
+        api_patience,
+        check_api_reachable,
+    )
+    from tipforge.errors import TipforgeError
+
+    monkeypatch.delenv("PREFECT_API_URL", raising=False)
+    monkeypatch.delenv(API_PATIENCE_VARIABLE, raising=False)
+    assert api_patience() == API_GONE_AFTER_S
+    monkeypatch.setenv(API_PATIENCE_VARIABLE, "12.5")
+    assert ApiWatch().patience == 12.5
+    monkeypatch.setenv(API_PATIENCE_VARIABLE, given)
+    with pytest.raises(TipforgeError, match=rf"^{API_PATIENCE_VARIABLE}: expected seconds "
+                                            rf"from 5 to 86400, got '{re.escape(given)}'$"):
+        check_api_reachable()
 
 
 @pytest.mark.slow
