@@ -17,7 +17,9 @@ one WebGL context for the whole planning section, whatever the dataset size.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from functools import cache
 from types import SimpleNamespace
 from typing import Any
 
@@ -173,48 +175,58 @@ def viewer_figure(mesh: Any, obj: str, rows: pd.DataFrame, designs: dict[str, An
                   searched: pd.DataFrame | None) -> dict[str, Any]:
     """The interactive plotly figure of one object (as a JSON-ready dict): its surface, every
     feasible pair's fingertips at their contacts (one legend group per pair, the first shown),
-    and the first pair's searched contacts per level."""
-    import json
+    and the first pair's searched contacts per level.
 
-    import plotly.graph_objects as go
-
+    The traces are written as plotly's JSON directly: ``plotly.graph_objects`` validates every
+    property on assignment, which took half of a 100-object report's build here (35 of 75 s).
+    Passed through ``go.Figure`` the dict comes back unchanged (a test asserts it)."""
     v, f = decimated(mesh.vertices, mesh.faces, VIEWER_FACES)
     v = np.round(v * 1e3, 1)  # 0.1 mm: finer than the picture can show, a third of the bytes
-    fig = go.Figure(go.Mesh3d(x=v[:, 0].tolist(), y=v[:, 1].tolist(), z=v[:, 2].tolist(),
-                              i=f[:, 0].tolist(), j=f[:, 1].tolist(), k=f[:, 2].tolist(),
-                              color="lightgrey", opacity=0.6, name=obj, hoverinfo="name"))
+    # plain lists of rounded numbers: plotly would send numpy arrays as base64 float64
+    data: list[dict[str, Any]] = [{
+        "type": "mesh3d", "x": v[:, 0].tolist(), "y": v[:, 1].tolist(), "z": v[:, 2].tolist(),
+        "i": f[:, 0].tolist(), "j": f[:, 1].tolist(), "k": f[:, 2].tolist(),
+        "color": "lightgrey", "opacity": 0.6, "name": obj, "hoverinfo": "name"}]
     for j, r in enumerate(rows.itertuples()):
         on1, on2 = _on_c1(r)
-        shown = j == 0
+        visible: bool | str = True if j == 0 else "legendonly"
         first, second = ("tip_b", "tip_a") if r.swapped else ("tip_a", "tip_b")
         for name, c, o, role in ((on1, r.c1, r.c2, first), (on2, r.c2, r.c1, second)):
             grid = np.round(fingertip_grid(designs[name], np.asarray(c), np.asarray(o),
                                            np.asarray(r.pointing), 7) * 1e3, 1)
             colour = COLOURS[role]
-            fig.add_trace(go.Surface(x=grid[:, :, 0].tolist(), y=grid[:, :, 1].tolist(),
-                                     z=grid[:, :, 2].tolist(), showscale=False,
-                                     colorscale=[[0, colour], [1, colour]],
-                                     opacity=0.9, name=f"{r.pair}: fingertip {name}",
-                                     legendgroup=r.pair, showlegend=True,
-                                     visible=True if shown else "legendonly"))
+            data.append({"type": "surface", "x": grid[:, :, 0].tolist(),
+                         "y": grid[:, :, 1].tolist(), "z": grid[:, :, 2].tolist(),
+                         "showscale": False, "colorscale": [[0, colour], [1, colour]],
+                         "opacity": 0.9, "name": f"{r.pair}: fingertip {name}",
+                         "legendgroup": r.pair, "showlegend": True, "visible": visible})
         ends = np.round(np.array([r.c1, r.c2]) * 1e3, 2)
-        fig.add_trace(go.Scatter3d(x=ends[:, 0].tolist(), y=ends[:, 1].tolist(),
-                                   z=ends[:, 2].tolist(),
-                                   mode="markers+lines",
-                                   marker={"size": 4, "color": "black"}, legendgroup=r.pair,
-                                   name=f"{r.pair}: contacts ({r.rms_mm:.3f} mm)",
-                                   visible=True if shown else "legendonly"))
+        data.append({"type": "scatter3d", "x": ends[:, 0].tolist(), "y": ends[:, 1].tolist(),
+                     "z": ends[:, 2].tolist(), "mode": "markers+lines",
+                     "marker": {"size": 4, "color": "black"}, "legendgroup": r.pair,
+                     "name": f"{r.pair}: contacts ({r.rms_mm:.3f} mm)", "visible": visible})
     if searched is not None and len(rows):
         first = rows.iloc[0].pair
         for level, grp in searched[searched.pair == first].groupby("level"):
             q = np.round(_thin(np.stack(list(grp.point.to_numpy())), VIEWER_SEARCHED) * 1e3, 1)
-            fig.add_trace(go.Scatter3d(x=q[:, 0].tolist(), y=q[:, 1].tolist(),
-                                       z=q[:, 2].tolist(), mode="markers",
-                                       marker={"size": 2, "color": LEVEL_COLOURS[
-                                           (int(level) - 1) % 3]},
-                                       name=f"searched, level {level} ({first})",
-                                       visible="legendonly"))
-    # plain lists of rounded numbers: plotly would send numpy arrays as base64 float64
-    fig.update_layout(title=f"{obj}: planned grasps (mm)", height=620,
-                      scene={"aspectmode": "data"}, margin={"l": 0, "r": 0, "t": 40, "b": 0})
-    return dict(json.loads(fig.to_json()))
+            data.append({"type": "scatter3d", "x": q[:, 0].tolist(), "y": q[:, 1].tolist(),
+                         "z": q[:, 2].tolist(), "mode": "markers",
+                         "marker": {"size": 2, "color": LEVEL_COLOURS[(int(level) - 1) % 3]},
+                         "name": f"searched, level {level} ({first})",
+                         "visible": "legendonly"})
+    layout = {"template": plotly_template(), "title": {"text": f"{obj}: planned grasps (mm)"},
+              "height": 620, "scene": {"aspectmode": "data"},
+              "margin": {"l": 0, "r": 0, "t": 40, "b": 0}}
+    return {"data": data, "layout": layout}
+
+
+@cache
+def _template_json() -> str:
+    import plotly.graph_objects as go
+
+    return json.dumps(json.loads(go.Figure().to_json())["layout"]["template"])
+
+
+def plotly_template() -> dict[str, Any]:
+    """plotly's default template as its figures carry it (a fresh copy: callers may edit)."""
+    return dict(json.loads(_template_json()))

@@ -110,3 +110,29 @@ def test_a_plan_picture_names_its_parts_and_escapes_text():
     with pytest.raises(KeyError):
         grasps.object_pictures(mesh, "x", pd.DataFrame([{**vars(row), "tip_a": "I"}]),
                                designs, None, None)
+
+
+def test_the_viewer_figure_is_plotlys_own_json():
+    """The interactive view is written as plotly's JSON without plotly's validating objects:
+    passed through ``go.Figure`` (which refuses an unknown property and fills what it
+    coerces) the dict comes back equal, for a shown and a hidden pair, a swapped grasp and the
+    searched contacts of two levels."""
+    import json
+
+    import pandas as pd
+    import plotly.graph_objects as go
+
+    box = trimesh.creation.box(extents=[0.04, 0.05, 0.06])
+    tip = flat(TipShape())
+    rows = pd.DataFrame({
+        "pair": ["flat-flat", "I-flat"], "tip_a": ["flat", "I"], "tip_b": ["flat", "flat"],
+        "swapped": [False, True], "c1": [[0.02, 0.0, 0.0], [0.0, 0.025, 0.0]],
+        "c2": [[-0.02, 0.0, 0.0], [0.0, -0.025, 0.0]],
+        "pointing": [[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]], "rms_mm": [0.1, 0.25]})
+    searched = pd.DataFrame({"pair": ["flat-flat"] * 3, "level": [1, 1, 2],
+                             "point": [[0.02, 0.0, 0.0], [0.02, 0.001, 0.0], [0.02, 0.0, 0.01]]})
+    fig = grasps.viewer_figure(box, "box", rows, {"flat": tip, "I": tip}, searched)
+    assert [t["type"] for t in fig["data"]] == ["mesh3d"] + ["surface", "surface",
+                                                           "scatter3d"] * 2 + ["scatter3d"] * 2
+    assert [t.get("visible") for t in fig["data"][1:7]] == [True] * 3 + ["legendonly"] * 3
+    assert json.loads(go.Figure(fig).to_json()) == json.loads(json.dumps(fig))
