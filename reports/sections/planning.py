@@ -21,6 +21,10 @@ from tipforge.app import store
 from tipforge.app.runview import RunView
 from tipforge.errors import TipforgeError
 
+#: The plans' columns an object's pictures, 3-D view and table of plans use.
+DRAWN = ["object", "pair", "tip_a", "tip_b", "swapped", "cost", "rms_mm", "c1", "c2", "pointing",
+         "opening", "seconds"]
+
 
 def section(page: Page, view: RunView) -> None:
     page.h2("Planning on novel objects (Fig 5, Fig 10, Fig 11)", "planning")
@@ -28,7 +32,10 @@ def section(page: Page, view: RunView) -> None:
     if plans is None or points is None:
         page.missing("No grasp planning in this run: the plans table is missing.")
         return
-    ok = plans[plans.status == "ok"]
+    # the columns the pictures and the plans' tables read: pandas' row tuples of the whole
+    # plans table (60-odd columns) took a fifth of a 100-object report's build
+    ok = plans.loc[plans.status == "ok", DRAWN]
+    ok_of, points_of = (dict(tuple(f.groupby("object", sort=False))) for f in (ok, points))
     objects = list(dict.fromkeys(plans.object))
     _residuals(page, plans, objects)
     pictured = _pictured(page, view)
@@ -45,9 +52,10 @@ def section(page: Page, view: RunView) -> None:
         if len(others):
             page.p("No grasp: " + ", ".join(f"{p} ({s})" for p, s in
                                             zip(others.pair, others.status, strict=True)) + ".")
-        rows = ok[ok.object == obj]
-        if not rows.empty:
-            _object_pictures(page, view, obj, rows, pictured, points[points.object == obj])
+        rows = ok_of.get(obj)
+        if rows is not None:
+            _object_pictures(page, view, obj, rows, pictured,
+                             points_of.get(obj, points.iloc[:0]))
 
 
 def _residuals(page: Page, plans: pd.DataFrame, objects: list[str]) -> None:
