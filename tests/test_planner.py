@@ -373,7 +373,7 @@ def test_a_search_whose_first_level_all_collides_widens_until_it_finds_the_grasp
     execute (without widening the plan is infeasible, every scored candidate rejected), the
     default search widens and finds a grasp; a search that may not widen says why it has none."""
     narrow = PlannerParams(iterations=9, widen=0)
-    for seed in range(10):
+    for seed in (8, *range(8), 9):  # seed 8 at these versions: the search of 0-7 cost 11 s
         r = plan(bowl(), tips["flat"], tips["flat"], narrow, rng=seed)
         if not r.feasible:
             break
