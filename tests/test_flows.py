@@ -334,6 +334,7 @@ def test_serve_deployments_and_run_one_as_a_user_would(prefect_api: dict[str, st
             started = subprocess.run(
                 [str(Path(sys.executable).parent / "prefect"), "deployment", "run",
                  "pipeline/tipforge", "--params", json.dumps({"overrides": {
+                     "design": {"hops": 0},
                      "evaluate": {"pairs": ["I-II"], "robustness_samples": FLOW_ROBUSTNESS_SAMPLES,
                                   "planner": "paper"}}})],
                 env=prefect_api, capture_output=True, text=True, timeout=120)
