@@ -98,7 +98,40 @@ def test_the_design_stages_key_does_not_reach_the_planner():
     stability model, and editing them re-plans without re-designing."""
     reached = set(provenance.reach(["tipforge.app.designing", "tipforge.clustering"]))
     assert "tipforge.fingertip_sqp" in reached or "tipforge.fingertip" in reached
-    assert not reached & {"tipforge.planner", "tipforge.stability", "tipforge.grasp_planning"}
+    assert not reached & {"tipforge.planner", "tipforge.stability", "tipforge.grasp_planning",
+                          "tipforge.physics"}
+
+
+def test_the_public_api_is_each_name_of_its_own_module_documented():
+    """Every name in ``tipforge.__all__`` resolves, is the object its module defines (not a
+    re-export of a re-export) and has a docstring; a name outside it is an AttributeError."""
+    import inspect
+
+    import tipforge
+
+    names = [n for n in tipforge.__all__ if n != "__version__"]
+    assert {"plan", "design", "pull_test", "load_catalog", "PlannerParams", "StabilityParams",
+            "TipShape", "GraspPlan", "Design"} <= set(names)
+    assert set(names) <= set(dir(tipforge))
+    for name in names:
+        value = getattr(tipforge, name)
+        assert value.__module__ == tipforge._PUBLIC[name], name
+        assert (inspect.getdoc(value) or "").strip(), f"{name} has no docstring"
+    with pytest.raises(AttributeError, match="no attribute 'holding_model'"):
+        tipforge.holding_model  # noqa: B018  (the planner's own, not a public name)
+
+
+def test_import_tipforge_loads_no_numerical_library():
+    """The public names are imported on first use (PEP 562): ``import tipforge`` (every
+    command's and every task's first import) loads none of the core's libraries, and
+    ``tipforge.plan`` loads the planner and the stability model but not the MuJoCo check."""
+    code = ("import sys, tipforge; "
+            "heavy = {'numpy', 'scipy', 'trimesh', 'numba', 'open3d', 'mujoco', 'pandas'}; "
+            "assert not heavy & set(sys.modules), heavy & set(sys.modules); "
+            "tipforge.plan; "
+            "assert 'tipforge.stability' in sys.modules and 'tipforge.planner' in sys.modules; "
+            "assert not {'tipforge.physics', 'mujoco'} & set(sys.modules)")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=300)
 
 
 @pytest.mark.slow
@@ -109,7 +142,8 @@ def test_a_plan_is_keyed_on_the_planner_not_on_the_summaries(prefect_api, monkey
     reached = provenance.reach(provenance.function_modules(fn))
     assert "tipforge.planner" in reached and "tipforge.stability" in reached
     assert not {"reports.summary", "reports.build", "tipforge.clustering",
-                "tipforge.branch_and_bound", "tipforge.app.designing"} & set(reached)
+                "tipforge.branch_and_bound", "tipforge.app.designing",
+                "tipforge.physics"} & set(reached)
     before = provenance.code_digest(fn)
     real = provenance.module_file
 
