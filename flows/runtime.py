@@ -130,10 +130,11 @@ API_HEALTH_TIMEOUT_S = 10.0
 API_WATCH_EVERY_S = 5.0
 API_WATCH_TIMEOUT_S = 5.0
 API_GONE_AFTER_S = 30.0
-#: The environment variable that sets that silence instead (seconds, from API_WATCH_EVERY_S
-#: to a day): longer for a server behind a slow or flaky network, shorter to give up sooner.
+#: The environment variable that sets that silence instead: longer for a server behind a slow
+#: or flaky network, shorter to give up sooner. From 15 s (two missed checks and a slow one:
+#: less would stop a command on one slow answer of a busy server) to a day.
 API_PATIENCE_VARIABLE = "TIPFORGE_API_PATIENCE_S"
-API_PATIENCE_RANGE = (API_WATCH_EVERY_S, 86_400.0)
+API_PATIENCE_RANGE = (2 * API_WATCH_EVERY_S + API_WATCH_TIMEOUT_S, 86_400.0)
 #: The exit code of a command whose API went away (sysexits.h's EX_UNAVAILABLE).
 API_GONE_EXIT = 69
 

@@ -17,9 +17,7 @@ one WebGL context for the whole planning section, whatever the dataset size.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from functools import cache
 from types import SimpleNamespace
 from typing import Any
 
@@ -179,7 +177,8 @@ def viewer_figure(mesh: Any, obj: str, rows: pd.DataFrame, designs: dict[str, An
 
     The traces are written as plotly's JSON directly: ``plotly.graph_objects`` validates every
     property on assignment, which took half of a 100-object report's build here (35 of 75 s).
-    Passed through ``go.Figure`` the dict comes back unchanged (a test asserts it)."""
+    Passed through ``go.Figure`` the dict comes back unchanged but for the default template
+    that plotly adds and the page holds once (a test asserts it)."""
     v, f = decimated(mesh.vertices, mesh.faces, VIEWER_FACES)
     v = np.round(v * 1e3, 1)  # 0.1 mm: finer than the picture can show, a third of the bytes
     # plain lists of rounded numbers: plotly would send numpy arrays as base64 float64
@@ -214,19 +213,9 @@ def viewer_figure(mesh: Any, obj: str, rows: pd.DataFrame, designs: dict[str, An
                          "marker": {"size": 2, "color": LEVEL_COLOURS[(int(level) - 1) % 3]},
                          "name": f"searched, level {level} ({first})",
                          "visible": "legendonly"})
-    layout = {"template": plotly_template(), "title": {"text": f"{obj}: planned grasps (mm)"},
+    # no template: the page holds plotly's once (reports.page.without_template)
+    layout = {"title": {"text": f"{obj}: planned grasps (mm)"},
               "height": 620, "scene": {"aspectmode": "data"},
               "margin": {"l": 0, "r": 0, "t": 40, "b": 0}}
     return {"data": data, "layout": layout}
 
-
-@cache
-def _template_json() -> str:
-    import plotly.graph_objects as go
-
-    return json.dumps(json.loads(go.Figure().to_json())["layout"]["template"])
-
-
-def plotly_template() -> dict[str, Any]:
-    """plotly's default template as its figures carry it (a fresh copy: callers may edit)."""
-    return dict(json.loads(_template_json()))

@@ -104,7 +104,9 @@ def test_the_design_stages_key_does_not_reach_the_planner():
 
 def test_the_public_api_is_each_name_of_its_own_module_documented():
     """Every name in ``tipforge.__all__`` resolves, is the object its module defines (not a
-    re-export of a re-export) and has a docstring; a name outside it is an AttributeError."""
+    re-export of a re-export) and has a docstring of its own; a name outside it is an
+    AttributeError; and the map of names is off every cache key (an edit of it re-keys
+    nothing)."""
     import inspect
 
     import tipforge
@@ -116,9 +118,12 @@ def test_the_public_api_is_each_name_of_its_own_module_documented():
     for name in names:
         value = getattr(tipforge, name)
         assert value.__module__ == tipforge._PUBLIC[name], name
-        assert (inspect.getdoc(value) or "").strip(), f"{name} has no docstring"
+        own = (vars(value).get("__doc__") if inspect.isclass(value) else value.__doc__) or ""
+        # a dataclass without one gets its signature as __doc__
+        assert own.strip() and not own.startswith(f"{name}("), f"{name} has no docstring"
     with pytest.raises(AttributeError, match="no attribute 'holding_model'"):
         tipforge.holding_model  # noqa: B018  (the planner's own, not a public name)
+    assert "tipforge._api" not in provenance.reach(["tipforge.app.evaluation"])
 
 
 def test_import_tipforge_loads_no_numerical_library():

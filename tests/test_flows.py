@@ -837,20 +837,25 @@ def test_a_server_that_dies_mid_run_ends_the_command_in_one_line_and_the_run_res
     says so in one line and exits 69 (EX_UNAVAILABLE), keeping every finished plan; with a
     server back, the same command resumes. A server of its own (the session's cannot die),
     its database copied from the session's home so it starts without migrating; the watch's
-    patience is the user's setting TIPFORGE_API_PATIENCE_S at 10 s (the default's 30 s
-    differs only in the number)."""
+    patience is the user's setting TIPFORGE_API_PATIENCE_S at 15 s (the default's 30 s
+    differs only in the number), and the line's seconds show it was used."""
     import psutil
 
-    from flows.runtime import API_GONE_EXIT, API_PATIENCE_VARIABLE, API_WATCH_EVERY_S
+    from flows.runtime import (
+        API_GONE_AFTER_S,
+        API_GONE_EXIT,
+        API_PATIENCE_VARIABLE,
+        API_WATCH_EVERY_S,
+    )
     from tests.conftest import IDLE_SERVICES_OFF, TEST_PREFECT_HOME, wait_http
 
     home = tmp_path / "home"
     home.mkdir()
     shutil.copy(TEST_PREFECT_HOME / "prefect.db", home / "prefect.db")
     port = free_port()
-    patience = 10.0
+    patience = 15.0
     env = {**prefect_api, "PREFECT_HOME": str(home),
-           "PREFECT_API_URL": f"http://127.0.0.1:{port}/api", API_PATIENCE_VARIABLE: "10"}
+           "PREFECT_API_URL": f"http://127.0.0.1:{port}/api", API_PATIENCE_VARIABLE: "15"}
 
     def start_server() -> subprocess.Popen:
         server = subprocess.Popen(
@@ -881,6 +886,8 @@ def test_a_server_that_dies_mid_run_ends_the_command_in_one_line_and_the_run_res
     assert line.startswith(f"tipforge: error: the Prefect API at http://127.0.0.1:{port}/api "
                            f"has not answered for "), err
     assert "finished work is kept: start the server and run the command again" in line
+    silent = int(re.search(r"has not answered for (\d+) s", line).group(1))
+    assert patience <= silent < API_GONE_AFTER_S, line
     assert "Traceback" not in out + err
     assert not [p for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     manifest = runs.read_manifest(run)

@@ -534,7 +534,7 @@ def test_an_api_url_with_no_prefect_behind_it_is_one_line_before_any_run(tmp_pat
             server.shutdown()
 
 
-@pytest.mark.parametrize("given", ["soon", "nan", "0", "4", "1e9", "-30"])
+@pytest.mark.parametrize("given", ["soon", "nan", "0", "14", "1e9", "-30"])
 def test_the_api_watchs_patience_outside_its_range_is_one_line(monkeypatch, given):
     """TIPFORGE_API_PATIENCE_S must be seconds within API_PATIENCE_RANGE: anything else is
     refused by the check every command makes before any work, naming the variable and the
@@ -551,11 +551,11 @@ def test_the_api_watchs_patience_outside_its_range_is_one_line(monkeypatch, give
     monkeypatch.delenv("PREFECT_API_URL", raising=False)
     monkeypatch.delenv(API_PATIENCE_VARIABLE, raising=False)
     assert api_patience() == API_GONE_AFTER_S
-    monkeypatch.setenv(API_PATIENCE_VARIABLE, "12.5")
-    assert ApiWatch().patience == 12.5
+    monkeypatch.setenv(API_PATIENCE_VARIABLE, "15.5")
+    assert ApiWatch().patience == 15.5
     monkeypatch.setenv(API_PATIENCE_VARIABLE, given)
     with pytest.raises(TipforgeError, match=rf"^{API_PATIENCE_VARIABLE}: expected seconds "
-                                            rf"from 5 to 86400, got '{re.escape(given)}'$"):
+                                            rf"from 15 to 86400, got '{re.escape(given)}'$"):
         check_api_reachable()
 
 

@@ -115,8 +115,8 @@ def test_a_plan_picture_names_its_parts_and_escapes_text():
 def test_the_viewer_figure_is_plotlys_own_json():
     """The interactive view is written as plotly's JSON without plotly's validating objects:
     passed through ``go.Figure`` (which refuses an unknown property and fills what it
-    coerces) the dict comes back equal, for a shown and a hidden pair, a swapped grasp and the
-    searched contacts of two levels."""
+    coerces) the dict comes back equal but for the template the page holds once, for a
+    shown and a hidden pair, a swapped grasp and the searched contacts of two levels."""
     import json
 
     import pandas as pd
@@ -135,4 +135,6 @@ def test_the_viewer_figure_is_plotlys_own_json():
     assert [t["type"] for t in fig["data"]] == ["mesh3d"] + ["surface", "surface",
                                                            "scatter3d"] * 2 + ["scatter3d"] * 2
     assert [t.get("visible") for t in fig["data"][1:7]] == [True] * 3 + ["legendonly"] * 3
-    assert json.loads(go.Figure(fig).to_json()) == json.loads(json.dumps(fig))
+    from reports.page import without_template
+
+    assert without_template(json.loads(go.Figure(fig).to_json())) == json.loads(json.dumps(fig))
