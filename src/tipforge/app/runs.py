@@ -298,11 +298,11 @@ def _what_runs(run_dir: Path) -> str:
     nothing; never raises)."""
     try:
         manifest = read_manifest(run_dir, settle=False)
-    except StoreError:
+        stages = [f"{s.get('stage')} since {s.get('started')}"
+                  for s in manifest.get("stages", []) if s.get("status") == "running"]
+        pid = (manifest.get("owner") or {}).get("pid")
+    except (StoreError, AttributeError, TypeError):  # a manifest of another shape says nothing
         return ""
-    stages = [f"{s.get('stage')} since {s.get('started')}"
-              for s in manifest.get("stages", []) if s.get("status") == "running"]
-    pid = (manifest.get("owner") or {}).get("pid")
     return ", ".join(stages) + (f", pid {pid}" if stages and pid else "")
 
 
